@@ -1,0 +1,1 @@
+//! aperture (to be written).

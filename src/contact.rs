@@ -1,0 +1,1 @@
+//! contact (to be written).

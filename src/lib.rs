@@ -1,0 +1,20 @@
+//! pollen: the discrete elastic model of pollen-grain infolding (harmomegathy).
+//!
+//! Data flows one way: scene -> [`mesh`] -> [`aperture`] labels -> [`model`] (rest state, energy)
+//! -> [`solve`] (constrained minimization) -> [`pathway`] (volume sweeps) -> [`analysis`]
+//! (descriptors, regimes) -> data files -> [`render`] (figures).
+
+pub mod analysis;
+pub mod aperture;
+pub mod contact;
+pub mod error;
+pub mod mesh;
+pub mod model;
+pub mod pathway;
+pub mod render;
+pub mod rng;
+pub mod scene;
+pub mod solve;
+pub mod study;
+
+pub use error::{Error, Result};

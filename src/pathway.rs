@@ -1,0 +1,1 @@
+//! pathway (to be written).

@@ -1,0 +1,1 @@
+//! Figures: styles, colour maps, plots and shaded meshes (to be written).

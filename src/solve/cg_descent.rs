@@ -1,0 +1,1 @@
+//! Hager-Zhang nonlinear conjugate gradient (CG_DESCENT). (Stub: to be written.)
