@@ -1,1 +1,0 @@
-//! model (to be written).

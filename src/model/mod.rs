@@ -1,0 +1,254 @@
+//! The discrete elastic shell: rest state, per-edge constants from the region labels, and the
+//! energy of Eq. 1 of the paper with its exact derivatives.
+//!
+//! E = sum_edges eps_i/2 (l_i - l0_i)^2 + sum_hinges rho_IJ [1 - cos(theta_IJ - theta0_IJ)].
+//!
+//! Units: lengths in mesh units, rho_ex = 1, eps_ex = gamma / R0^2, so every energy is
+//! E / rho_ex. Aperture constants are f times the exine ones; an edge whose endpoints (stretching)
+//! or whose two faces (bending) lie in different regions takes the average (SI, "Details of the
+//! discrete elastic model").
+//!
+//! theta is the *signed* dihedral angle between the outward normals of the two faces of a hinge,
+//! positive on the convex hinges of the sphere (MODEL-NOTES 1). It is never formed explicitly:
+//! cos(theta - theta0) and sin(theta - theta0) are computed from cos/sin of theta (dot and triple
+//! products of the face normals) and of theta0, so the energy is smooth and periodic through
+//! theta - theta0 = +-pi and needs no atan2 in the hot loop.
+
+mod energy;
+mod hessian;
+mod volume;
+
+pub use energy::{EnergyParts, Workspace};
+pub use hessian::{HessianKind, SparseSym};
+
+use crate::error::{Error, Result};
+use crate::mesh::{self, Mesh, Region, Topology};
+use serde::{Deserialize, Serialize};
+
+/// Elastic parameters of the shell.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Material {
+    /// FvK number gamma = eps_ex R0^2 / rho_ex (dimensionless, > 0).
+    pub gamma: f64,
+    /// Aperture softness f = eps_ap/eps_ex = rho_ap/rho_ex, in (0, 1].
+    pub f: f64,
+}
+
+impl Material {
+    /// Check the ranges: gamma > 0 and finite, 0 < f <= 1.
+    pub fn validate(&self) -> Result<()> {
+        if !(self.gamma.is_finite() && self.gamma > 0.0) {
+            return Err(Error::param("gamma", self.gamma, "the FvK number must be finite and > 0"));
+        }
+        if !(self.f.is_finite() && self.f > 0.0 && self.f <= 1.0) {
+            return Err(Error::param("f", self.f, "the aperture softness must lie in (0, 1]"));
+        }
+        Ok(())
+    }
+}
+
+/// The shell model: topology, rest lengths and angles, and per-element constants.
+#[derive(Clone, Debug)]
+pub struct Model {
+    /// Number of vertices (the unknowns are 3 n_vertices coordinates).
+    pub n_vertices: usize,
+    /// Rest radius R0 (mean distance of the rest vertices from the origin).
+    pub r0: f64,
+    /// Rest volume V0 (polyhedral volume of the rest mesh).
+    pub v0: f64,
+    /// Mean rest edge length a.
+    pub a: f64,
+    /// Exine stretching constant eps_ex = gamma / R0^2 (rho_ex = 1).
+    pub eps_ex: f64,
+    /// The material this model was built with.
+    pub material: Material,
+    /// Faces (for the volume), CCW from outside.
+    pub faces: Vec<[u32; 3]>,
+    /// Edges `[i, j]`.
+    pub edges: Vec<[u32; 2]>,
+    /// Rest edge lengths l0.
+    pub l0: Vec<f64>,
+    /// Per-edge stretching constants eps_i.
+    pub eps: Vec<f64>,
+    /// Hinges `[i, j, k, l]`: shared edge i->j, k opposite in face A = (i, j, k),
+    /// l opposite in face B = (j, i, l).
+    pub hinges: Vec<[u32; 4]>,
+    /// Rest dihedral angles theta0 (rad, signed, positive convex).
+    pub theta0: Vec<f64>,
+    /// cos(theta0) and sin(theta0), cached for the energy kernel.
+    pub cos0: Vec<f64>,
+    pub sin0: Vec<f64>,
+    /// Per-hinge bending constants rho_IJ.
+    pub rho: Vec<f64>,
+}
+
+impl Model {
+    /// Build the model from a labelled rest mesh. Unlabelled meshes are treated as all exine
+    /// (a homogeneous shell).
+    pub fn new(rest: &Mesh, topo: &Topology, material: Material) -> Result<Model> {
+        material.validate()?;
+        rest.check_labels()?;
+        rest.check_finite()?;
+        let x = rest.flat();
+        let n_vertices = rest.n_vertices();
+        let r0 = rest.mean_radius();
+        let eps_ex = material.gamma / (r0 * r0);
+        let vreg = |v: u32| rest.vertex_region.get(v as usize).copied().unwrap_or_default();
+        let freg = |f: u32| rest.face_region.get(f as usize).copied().unwrap_or_default();
+        let soft = |r: Region| if r == Region::Aperture { material.f } else { 1.0 };
+
+        let edges = topo.edges.clone();
+        let mut l0 = Vec::with_capacity(edges.len());
+        let mut eps = Vec::with_capacity(edges.len());
+        for (ei, e) in edges.iter().enumerate() {
+            let l = mesh::dist(rest.positions[e[0] as usize], rest.positions[e[1] as usize]);
+            if !(l > 0.0) {
+                return Err(Error::Mesh(format!("edge {ei} ({}-{}) has zero rest length", e[0], e[1])));
+            }
+            l0.push(l);
+            eps.push(eps_ex * 0.5 * (soft(vreg(e[0])) + soft(vreg(e[1]))));
+        }
+        let mut hinges = Vec::with_capacity(topo.hinges.len());
+        let mut theta0 = Vec::with_capacity(topo.hinges.len());
+        let mut rho = Vec::with_capacity(topo.hinges.len());
+        for (hi, h) in topo.hinges.iter().enumerate() {
+            let q = [h.edge[0], h.edge[1], h.opposite[0], h.opposite[1]];
+            let (c, s) = energy::hinge_cos_sin(x, q);
+            if !(c.is_finite() && s.is_finite()) {
+                return Err(Error::Mesh(format!("hinge {hi} has a degenerate rest face")));
+            }
+            hinges.push(q);
+            theta0.push(s.atan2(c));
+            rho.push(0.5 * (soft(freg(h.faces[0])) + soft(freg(h.faces[1]))));
+        }
+        let cos0 = theta0.iter().map(|t| t.cos()).collect();
+        let sin0 = theta0.iter().map(|t| t.sin()).collect();
+        let a = l0.iter().sum::<f64>() / l0.len() as f64;
+        let mut model = Model {
+            n_vertices,
+            r0,
+            v0: 0.0,
+            a,
+            eps_ex,
+            material,
+            faces: rest.faces.clone(),
+            edges,
+            l0,
+            eps,
+            hinges,
+            theta0,
+            cos0,
+            sin0,
+            rho,
+        };
+        model.v0 = model.volume(x);
+        if !(model.v0 > 0.0) {
+            return Err(Error::Mesh(format!(
+                "rest volume {} is not positive: faces must be counter-clockwise seen from outside",
+                model.v0
+            )));
+        }
+        Ok(model)
+    }
+
+    /// Number of unknowns, 3 n_vertices.
+    pub fn dim(&self) -> usize {
+        3 * self.n_vertices
+    }
+
+    /// Check that a flat coordinate vector fits this model.
+    pub fn check_shape(&self, x: &[f64]) -> Result<()> {
+        if x.len() != self.dim() {
+            return Err(Error::Mismatch(format!(
+                "shape has {} vertices, the rest mesh {}",
+                x.len() / 3,
+                self.n_vertices
+            )));
+        }
+        if let Some(i) = x.iter().position(|c| !c.is_finite()) {
+            return Err(Error::Mismatch(format!("shape vertex {} has a non-finite coordinate", i / 3)));
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+pub(crate) mod testutil {
+    //! Small meshes for the model's tests: a subdivided octahedron on the unit sphere, labelled
+    //! by a simple lune rule so that aperture, exine and mixed elements all occur.
+    use crate::mesh::{Mesh, Region, Topology};
+
+    pub fn sphere(levels: usize) -> Mesh {
+        let mut positions: Vec<[f64; 3]> = vec![
+            [1.0, 0.0, 0.0],
+            [-1.0, 0.0, 0.0],
+            [0.0, 1.0, 0.0],
+            [0.0, -1.0, 0.0],
+            [0.0, 0.0, 1.0],
+            [0.0, 0.0, -1.0],
+        ];
+        let mut faces: Vec<[u32; 3]> = vec![
+            [0, 2, 4],
+            [2, 1, 4],
+            [1, 3, 4],
+            [3, 0, 4],
+            [2, 0, 5],
+            [1, 2, 5],
+            [3, 1, 5],
+            [0, 3, 5],
+        ];
+        for _ in 0..levels {
+            let mut mid = std::collections::HashMap::new();
+            let mut next = Vec::new();
+            let mut midpoint = |a: u32, b: u32, pos: &mut Vec<[f64; 3]>| -> u32 {
+                let key = (a.min(b), a.max(b));
+                *mid.entry(key).or_insert_with(|| {
+                    let p = pos[a as usize];
+                    let q = pos[b as usize];
+                    let m = [(p[0] + q[0]) / 2.0, (p[1] + q[1]) / 2.0, (p[2] + q[2]) / 2.0];
+                    let r = (m[0] * m[0] + m[1] * m[1] + m[2] * m[2]).sqrt();
+                    pos.push([m[0] / r, m[1] / r, m[2] / r]);
+                    (pos.len() - 1) as u32
+                })
+            };
+            for f in &faces {
+                let ab = midpoint(f[0], f[1], &mut positions);
+                let bc = midpoint(f[1], f[2], &mut positions);
+                let ca = midpoint(f[2], f[0], &mut positions);
+                next.push([f[0], ab, ca]);
+                next.push([ab, f[1], bc]);
+                next.push([ca, bc, f[2]]);
+                next.push([ab, bc, ca]);
+            }
+            faces = next;
+        }
+        let mut m = Mesh {
+            positions,
+            faces,
+            ..Default::default()
+        };
+        let lune = |p: [f64; 3]| {
+            let phi = p[1].atan2(p[0]).rem_euclid(2.0 * std::f64::consts::PI);
+            if phi < 1.2 {
+                Region::Aperture
+            } else {
+                Region::Exine
+            }
+        };
+        m.vertex_region = m.positions.iter().map(|&p| lune(p)).collect();
+        m.face_region = (0..m.faces.len()).map(|f| lune(m.face_centroid(f))).collect();
+        m
+    }
+
+    pub fn sphere_with_topology(levels: usize) -> (Mesh, Topology) {
+        let m = sphere(levels);
+        let t = Topology::new(&m).expect("test sphere is a closed manifold");
+        (m, t)
+    }
+
+    /// Deterministic pseudo-random perturbation of amplitude `amp` of every coordinate.
+    pub fn perturbed(x: &[f64], amp: f64, seed: u64) -> Vec<f64> {
+        let mut rng = crate::rng::Rng::new(seed);
+        x.iter().map(|&c| c + amp * rng.range(-1.0, 1.0)).collect()
+    }
+}
