@@ -1,1 +1,0 @@
-//! aperture (to be written).
