@@ -1,6 +1,9 @@
 //! Minimizers behind one interface, and the convergence report every solve returns.
 
 pub mod cg_descent;
+pub mod precond;
+pub mod constrained;
+pub mod newton;
 
 use serde::{Deserialize, Serialize};
 

@@ -1,0 +1,466 @@
+//! Newton's method for the volume-constrained shell: projected, preconditioned conjugate
+//! gradients on the exact Hessian, with a sparse Cholesky preconditioner that is reused over many
+//! iterations and volume steps.
+//!
+//! One iteration at shape x with least-squares multiplier mu and constraint violation
+//! c = V(x) - V_target:
+//! 1. normal step d_n = -c w / (grad V . w), w = M grad V, which restores the linearized volume;
+//! 2. tangential step: truncated CG (Steihaug-Toint) on min_d 1/2 d.Hd + (grad L + H d_n).d
+//!    subject to grad V . d = 0, where H = hess E - mu hess V is the exact Hessian of the
+//!    Lagrangian, applied to vectors by central differences of the analytic gradient (relative
+//!    error ~1e-10, far below the inner tolerance), and the preconditioner
+//!    M = R (P^-1 - w w^T / (grad V . w)) R keeps every iterate on the constraint's tangent
+//!    space and orthogonal to the six rigid-body motions (R, the Euclidean projection). P is the
+//!    Cholesky factor of the positive semidefinite Gauss-Newton Hessian plus a tiny shift.
+//!    Negative curvature (near buckling) stops CG and is followed to the step bound, so saddles are
+//!    left rather than converged to;
+//! 3. backtracking line search on the merit E - mu c + sigma/2 c^2, with every vertex's
+//!    displacement capped at `max_step` a; non-finite trial energies (collapsed triangles) halve
+//!    the step.
+//!
+//! The factorization (about 0.8 s at paper resolution) is refreshed only when an inner solve
+//! needs more than `refactor_cg` iterations or the line search fails with a stale factor.
+//! Converged when kkt <= kkt_tol and vol_err <= vol_tol (see [`super::constrained`]).
+
+use super::constrained::{dot, kkt_residual, ConstrainedReport};
+use super::precond::Cholesky;
+use super::Stop;
+use crate::error::Result;
+use crate::model::{EnergyParts, HessianKind, Model, SparseSym, Workspace};
+use serde::{Deserialize, Serialize};
+use std::time::Instant;
+
+/// Tolerances and limits of the Newton solver.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct NewtonOptions {
+    /// Relative stationarity residual to reach (default 1e-6).
+    pub kkt_tol: f64,
+    /// |V - V_target|/V0 to reach (default 1e-10).
+    pub vol_tol: f64,
+    /// Newton iterations allowed per solve (default 200).
+    pub max_iterations: usize,
+    /// CG iterations allowed per Newton iteration (default 300).
+    pub max_cg: usize,
+    /// Refactorize the preconditioner when an inner solve took more CG iterations (default 60).
+    pub refactor_cg: usize,
+    /// Largest displacement of any vertex in one iteration, in units of the mean edge length a
+    /// (default 0.5).
+    pub max_step: f64,
+}
+
+impl Default for NewtonOptions {
+    fn default() -> Self {
+        NewtonOptions {
+            kkt_tol: 1e-6,
+            vol_tol: 1e-10,
+            max_iterations: 200,
+            max_cg: 300,
+            refactor_cg: 60,
+            max_step: 0.5,
+        }
+    }
+}
+
+/// Newton solver state: buffers, the Hessian pattern and the reusable factorization.
+pub struct Newton<'m> {
+    model: &'m Model,
+    pub options: NewtonOptions,
+    ws: Workspace,
+    hess: SparseSym,
+    chol: Cholesky,
+    /// The factorization is older than the current shape's last refresh request.
+    stale: bool,
+    have_factor: bool,
+    factorizations: usize,
+    evaluations: usize,
+    rigid: Vec<Vec<f64>>,
+    buf: Buffers,
+}
+
+struct Buffers {
+    g: Vec<f64>,
+    gv: Vec<f64>,
+    r: Vec<f64>,
+    w: Vec<f64>,
+    d: Vec<f64>,
+    dt: Vec<f64>,
+    res: Vec<f64>,
+    z: Vec<f64>,
+    p: Vec<f64>,
+    hp: Vec<f64>,
+    xt: Vec<f64>,
+    gp: Vec<f64>,
+    gm: Vec<f64>,
+    gvp: Vec<f64>,
+}
+
+impl<'m> Newton<'m> {
+    /// A solver for `model` (does the symbolic analysis of the Hessian pattern).
+    pub fn new(model: &'m Model, options: NewtonOptions) -> Result<Newton<'m>> {
+        let hess = model.hessian_pattern();
+        let chol = Cholesky::new(&hess)?;
+        let n = model.dim();
+        let v = || vec![0.0; n];
+        Ok(Newton {
+            model,
+            options,
+            ws: Workspace::new(model),
+            hess,
+            chol,
+            stale: true,
+            have_factor: false,
+            factorizations: 0,
+            evaluations: 0,
+            rigid: vec![v(); 6],
+            buf: Buffers {
+                g: v(),
+                gv: v(),
+                r: v(),
+                w: v(),
+                d: v(),
+                dt: v(),
+                res: v(),
+                z: v(),
+                p: v(),
+                hp: v(),
+                xt: v(),
+                gp: v(),
+                gm: v(),
+                gvp: v(),
+            },
+        })
+    }
+
+    /// Ask for a fresh factorization at the next iteration (e.g. after a large jump in shape).
+    pub fn invalidate(&mut self) {
+        self.stale = true;
+    }
+
+    fn refactor(&mut self, x: &[f64]) -> Result<()> {
+        self.model.assemble_hessian(x, HessianKind::Psd, &mut self.hess);
+        let shift = 1e-8 * self.hess.max_diagonal();
+        self.hess.add_diagonal(shift);
+        self.chol.factorize(&self.hess)?;
+        self.factorizations += 1;
+        self.stale = false;
+        self.have_factor = true;
+        Ok(())
+    }
+
+    /// Orthonormal basis of the six rigid motions at shape x (translations, rotations about the
+    /// centroid), by modified Gram-Schmidt.
+    fn rigid_basis(&mut self, x: &[f64]) {
+        let nv = x.len() / 3;
+        let mut c = [0.0; 3];
+        for p in x.chunks(3) {
+            for d in 0..3 {
+                c[d] += p[d] / nv as f64;
+            }
+        }
+        for (k, b) in self.rigid.iter_mut().enumerate() {
+            for (i, p) in x.chunks(3).enumerate() {
+                let q = [p[0] - c[0], p[1] - c[1], p[2] - c[2]];
+                let v = match k {
+                    0 => [1.0, 0.0, 0.0],
+                    1 => [0.0, 1.0, 0.0],
+                    2 => [0.0, 0.0, 1.0],
+                    3 => [0.0, -q[2], q[1]],
+                    4 => [q[2], 0.0, -q[0]],
+                    _ => [-q[1], q[0], 0.0],
+                };
+                b[3 * i..3 * i + 3].copy_from_slice(&v);
+            }
+        }
+        for k in 0..6 {
+            for j in 0..k {
+                let (head, tail) = self.rigid.split_at_mut(k);
+                let proj = dot(&tail[0], &head[j]);
+                for (a, b) in tail[0].iter_mut().zip(&head[j]) {
+                    *a -= proj * b;
+                }
+            }
+            let nrm = dot(&self.rigid[k], &self.rigid[k]).sqrt();
+            for a in self.rigid[k].iter_mut() {
+                *a /= nrm;
+            }
+        }
+    }
+
+    fn remove_rigid(rigid: &[Vec<f64>], v: &mut [f64]) {
+        for b in rigid {
+            let p = dot(v, b);
+            for (a, bb) in v.iter_mut().zip(b) {
+                *a -= p * bb;
+            }
+        }
+    }
+
+    /// z = R P^-1 R v (in place).
+    fn precondition(&self, v: &mut [f64]) {
+        Self::remove_rigid(&self.rigid, v);
+        self.chol.solve_in_place(v);
+        Self::remove_rigid(&self.rigid, v);
+    }
+
+    /// hp = H v for the Lagrangian E - mu V at x, by central differences of the gradient.
+    /// Returns false if a trial point had a non-finite energy.
+    fn hess_vec(&mut self, x: &[f64], mu: f64, v: &[f64], which: HvTarget) -> bool {
+        let vmax = v.iter().fold(0.0f64, |a, b| a.max(b.abs()));
+        let out = match which {
+            HvTarget::Hp => &mut self.buf.hp,
+            HvTarget::Z => &mut self.buf.z,
+        };
+        if vmax == 0.0 {
+            out.fill(0.0);
+            return true;
+        }
+        let h = 1e-5 * self.model.a / vmax;
+        let b = &mut self.buf;
+        for ((t, xi), vi) in b.xt.iter_mut().zip(x).zip(v) {
+            *t = xi + h * vi;
+        }
+        let ep = self.model.energy_grad(&b.xt, &mut b.gp, &mut self.ws).total();
+        self.model.volume_grad(&b.xt, &mut b.gvp);
+        for (gp, gv) in b.gp.iter_mut().zip(&b.gvp) {
+            *gp -= mu * gv;
+        }
+        for ((t, xi), vi) in b.xt.iter_mut().zip(x).zip(v) {
+            *t = xi - h * vi;
+        }
+        let em = self.model.energy_grad(&b.xt, &mut b.gm, &mut self.ws).total();
+        self.model.volume_grad(&b.xt, &mut b.gvp);
+        self.evaluations += 2;
+        let out = match which {
+            HvTarget::Hp => &mut b.hp,
+            HvTarget::Z => &mut b.z,
+        };
+        for (((o, gp), gm), gv) in out.iter_mut().zip(&b.gp).zip(&b.gm).zip(&b.gvp) {
+            *o = (gp - (gm - mu * gv)) / (2.0 * h);
+        }
+        ep.is_finite() && em.is_finite()
+    }
+
+    /// Minimize E subject to V = v_target, starting from (and overwriting) `x`.
+    pub fn solve(&mut self, x: &mut [f64], v_target: f64) -> Result<ConstrainedReport> {
+        let start = Instant::now();
+        let model = self.model;
+        let o = self.options.clone();
+        self.evaluations = 0;
+        let fact0 = self.factorizations;
+        let mut cg_total = 0usize;
+        let mut sigma = 0.0f64;
+        let mut it = 0usize;
+        let mut fails = 0usize;
+        let (stop, kkt, vol_err, mu, energy) = loop {
+            let e = model.energy_grad(x, &mut self.buf.g, &mut self.ws);
+            self.evaluations += 1;
+            let v = model.volume_grad(x, &mut self.buf.gv);
+            let c = v - v_target;
+            let (kkt, mu) = kkt_residual(model, &self.buf.g, &self.buf.gv, v);
+            let vol_err = c.abs() / model.v0;
+            if !e.total().is_finite() {
+                break (Stop::NonFinite, kkt, vol_err, mu, e);
+            }
+            if kkt <= o.kkt_tol && vol_err <= o.vol_tol {
+                break (Stop::Converged, kkt, vol_err, mu, e);
+            }
+            if it >= o.max_iterations {
+                break (Stop::MaxIterations, kkt, vol_err, mu, e);
+            }
+            if self.stale || !self.have_factor {
+                self.refactor(x)?;
+            }
+            self.rigid_basis(x);
+            for ((r, g), gv) in self.buf.r.iter_mut().zip(&self.buf.g).zip(&self.buf.gv) {
+                *r = g - mu * gv;
+            }
+            // Normal step.
+            self.buf.w.copy_from_slice(&self.buf.gv);
+            let mut w = std::mem::take(&mut self.buf.w);
+            self.precondition(&mut w);
+            self.buf.w = w;
+            let s = dot(&self.buf.gv, &self.buf.w);
+            let mut d = std::mem::take(&mut self.buf.d);
+            for (di, wi) in d.iter_mut().zip(&self.buf.w) {
+                *di = -c / s * wi;
+            }
+            // Tangential right-hand side b = -(r + H d_n).
+            let mut ok = self.hess_vec(x, mu, &d, HvTarget::Hp);
+            let mut res = std::mem::take(&mut self.buf.res);
+            for ((b, r), hp) in res.iter_mut().zip(&self.buf.r).zip(&self.buf.hp) {
+                *b = -(r + hp);
+            }
+            // Projected preconditioned CG.
+            let (cg_iters, negative) = if ok {
+                self.projected_cg(x, mu, &mut res, kkt, &mut ok)
+            } else {
+                (0, false)
+            };
+            self.buf.res = res;
+            cg_total += cg_iters;
+            if cg_iters > o.refactor_cg {
+                self.stale = true;
+            }
+            for (di, ti) in d.iter_mut().zip(&self.buf.dt) {
+                *di += ti;
+            }
+            // Cap the largest vertex displacement.
+            let dmax = d
+                .chunks(3)
+                .map(|p| (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt())
+                .fold(0.0, f64::max);
+            let cap = o.max_step * model.a;
+            if dmax > cap {
+                for di in d.iter_mut() {
+                    *di *= cap / dmax;
+                }
+            }
+            // Merit E - mu c + sigma/2 c^2 and its directional derivative.
+            let gd = dot(&self.buf.g, &d);
+            let vd = dot(&self.buf.gv, &d);
+            if c.abs() > 0.0 && vd != 0.0 {
+                let need = (gd - mu * vd) / (-c * vd);
+                if need.is_finite() && need > 0.0 {
+                    sigma = sigma.max(2.0 * need);
+                }
+            }
+            let mut slope = gd + (sigma * c - mu) * vd;
+            if slope > 0.0 && negative {
+                for di in d.iter_mut() {
+                    *di = -*di;
+                }
+                slope = -slope;
+            }
+            let phi0 = e.total() - mu * c + 0.5 * sigma * c * c;
+            let tiny = slope.abs() <= 1e-13 * phi0.abs().max(1e-300);
+            let mut alpha = 1.0;
+            let mut accepted = false;
+            if ok {
+                for _ in 0..30 {
+                    for ((t, xi), di) in self.buf.xt.iter_mut().zip(x.iter()).zip(&d) {
+                        *t = xi + alpha * di;
+                    }
+                    let et = model.energy(&self.buf.xt).total();
+                    self.evaluations += 1;
+                    if et.is_finite() {
+                        let ct = model.volume(&self.buf.xt) - v_target;
+                        let phit = et - mu * ct + 0.5 * sigma * ct * ct;
+                        if tiny || phit <= phi0 + 1e-4 * alpha * slope.min(0.0) {
+                            accepted = true;
+                            break;
+                        }
+                        alpha *= 0.5;
+                    } else {
+                        alpha *= 0.25;
+                    }
+                }
+            }
+            self.buf.d = d;
+            if accepted {
+                x.copy_from_slice(&self.buf.xt);
+                fails = 0;
+            } else {
+                fails += 1;
+                if fails > 2 {
+                    break (Stop::Stalled, kkt, vol_err, mu, e);
+                }
+                self.stale = true;
+            }
+            it += 1;
+        };
+        Ok(ConstrainedReport {
+            method: "newton".into(),
+            iterations: it,
+            evaluations: self.evaluations,
+            seconds: start.elapsed().as_secs_f64(),
+            kkt,
+            vol_err,
+            mu,
+            energy,
+            penalty: 0.0,
+            converged: stop == Stop::Converged,
+            stop,
+            factorizations: self.factorizations - fact0,
+            cg_iterations: cg_total,
+        })
+    }
+
+    /// Truncated projected PCG for the tangential step; result in `buf.dt`. `res` holds the
+    /// right-hand side on entry. Returns (iterations, negative curvature met).
+    fn projected_cg(&mut self, x: &[f64], mu: f64, res: &mut [f64], kkt: f64, ok: &mut bool) -> (usize, bool) {
+        let o = self.options.clone();
+        let eta = kkt.sqrt().clamp(1e-6, 0.5);
+        self.buf.dt.fill(0.0);
+        let mut z = std::mem::take(&mut self.buf.z);
+        z.copy_from_slice(res);
+        self.precondition_tangent(&mut z);
+        let mut p = std::mem::take(&mut self.buf.p);
+        p.copy_from_slice(&z);
+        let mut rz = dot(res, &z);
+        let rz0 = rz;
+        let mut negative = false;
+        let mut iters = 0;
+        if rz0 > 0.0 {
+            for j in 0..o.max_cg {
+                iters = j + 1;
+                if !self.hess_vec(x, mu, &p, HvTarget::Hp) {
+                    *ok = j > 0;
+                    break;
+                }
+                let curv = dot(&p, &self.buf.hp);
+                if curv <= 0.0 {
+                    negative = true;
+                    if j == 0 {
+                        // Follow the preconditioned steepest direction; the step cap bounds it.
+                        let scale = 1e3 * self.model.a / p.iter().fold(0.0f64, |a, b| a.max(b.abs()));
+                        for (t, pi) in self.buf.dt.iter_mut().zip(&p) {
+                            *t = scale * pi;
+                        }
+                    }
+                    break;
+                }
+                let alpha = rz / curv;
+                for ((t, pi), (r, hp)) in self.buf.dt.iter_mut().zip(&p).zip(res.iter_mut().zip(&self.buf.hp)) {
+                    *t += alpha * pi;
+                    *r -= alpha * hp;
+                }
+                z.copy_from_slice(res);
+                self.precondition_tangent(&mut z);
+                let rz_new = dot(res, &z);
+                if rz_new <= eta * eta * rz0 {
+                    break;
+                }
+                let beta = rz_new / rz;
+                for (pi, zi) in p.iter_mut().zip(&z) {
+                    *pi = zi + beta * *pi;
+                }
+                rz = rz_new;
+            }
+        }
+        self.buf.z = z;
+        self.buf.p = p;
+        (iters, negative)
+    }
+
+    /// z = M v: preconditioner projected onto the tangent space of the volume constraint.
+    fn precondition_tangent(&self, v: &mut [f64]) {
+        self.precondition(v);
+        let s = dot(&self.buf.gv, &self.buf.w);
+        let t = dot(&self.buf.gv, v) / s;
+        for (a, w) in v.iter_mut().zip(&self.buf.w) {
+            *a -= t * w;
+        }
+    }
+}
+
+#[derive(Clone, Copy)]
+enum HvTarget {
+    Hp,
+    #[allow(dead_code)]
+    Z,
+}
+
+/// Energy parts at a shape (convenience for reports).
+pub fn energy_at(model: &Model, x: &[f64]) -> EnergyParts {
+    model.energy(x)
+}
