@@ -156,6 +156,18 @@ impl Model {
         3 * self.n_vertices
     }
 
+    /// sqrt(sum_i (eps_i l0_i)^2): the gradient norm of a uniform unit strain, the natural
+    /// force scale of the shell.
+    pub fn force_scale(&self) -> f64 {
+        self.eps.iter().zip(&self.l0).map(|(e, l)| (e * l) * (e * l)).sum::<f64>().sqrt()
+    }
+
+    /// Volume stiffness of the rest shell under uniform scaling, eps l0^2 / (9 V0^2) summed over
+    /// edges: E ~ sigma/2 (dV)^2. A natural scale for volume penalties.
+    pub fn volume_stiffness(&self) -> f64 {
+        self.eps.iter().zip(&self.l0).map(|(e, l)| e * l * l).sum::<f64>() / (9.0 * self.v0 * self.v0)
+    }
+
     /// Check that a flat coordinate vector fits this model.
     pub fn check_shape(&self, x: &[f64]) -> Result<()> {
         if x.len() != self.dim() {

@@ -5,8 +5,9 @@
 //! mu = (grad E . grad V)/|grad V|^2,
 //!     kkt = |grad E - mu grad V|_2 / (|grad E|_2 + |mu| |grad V|_2 + f_floor),
 //! a relative measure (0 at a constrained stationary point, 1 for a gradient with no component
-//! balanced by the constraint). f_floor = 1e-12 eps_ex a sqrt(V) keeps it finite at the
-//! stress-free rest shape. Volume error: vol_err = |V - V_target| / V0.
+//! balanced by the constraint). f_floor = 1e-9 sqrt(sum_i (eps_i l0_i)^2), the force of a
+//! uniform strain of 1e-9, keeps it meaningful at the stress-free rest shape (where both
+//! gradients are rounding noise). Volume error: vol_err = |V - V_target| / V0.
 
 use super::Stop;
 use crate::model::{EnergyParts, Model, Workspace};
@@ -79,7 +80,8 @@ pub fn kkt_residual(model: &Model, g: &[f64], gv: &[f64], volume: f64) -> (f64, 
     } else {
         r2.sqrt()
     };
-    let floor = 1e-12 * model.eps_ex * model.a * volume.abs().sqrt();
+    let _ = volume;
+    let floor = 1e-9 * model.force_scale();
     (r / (gg.sqrt() + mu.abs() * vv.sqrt() + floor), mu)
 }
 

@@ -248,7 +248,7 @@ impl<'m> Newton<'m> {
         self.evaluations = 0;
         let fact0 = self.factorizations;
         let mut cg_total = 0usize;
-        let mut sigma = 0.0f64;
+        let mut sigma = model.volume_stiffness();
         let mut it = 0usize;
         let mut fails = 0usize;
         let (stop, kkt, vol_err, mu, energy) = loop {
@@ -463,4 +463,38 @@ enum HvTarget {
 /// Energy parts at a shape (convenience for reports).
 pub fn energy_at(model: &Model, x: &[f64]) -> EnergyParts {
     model.energy(x)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::aperture::{label, ApertureSpec, Psi};
+    use crate::model::testutil::sphere;
+    use crate::model::Material;
+    use crate::mesh::Topology;
+
+    #[test]
+    fn newton_follows_a_short_pathway_to_tight_tolerance() {
+        let mut m = sphere(3);
+        let geom = ApertureSpec::Colpi {
+            n: 3,
+            area: 1.0 / 3.0,
+            psi: Psi(f64::INFINITY),
+        }
+        .build()
+        .unwrap();
+        label(&mut m, geom.as_ref());
+        let t = Topology::new(&m).unwrap();
+        let model = Model::new(&m, &t, Material { gamma: 1000.0, f: 0.05 }).unwrap();
+        let mut newton = Newton::new(&model, NewtonOptions::default()).unwrap();
+        let mut x = m.flat().to_vec();
+        for k in 1..=6 {
+            let dv = 0.05 * k as f64;
+            let rep = newton.solve(&mut x, model.v0 * (1.0 - dv)).unwrap();
+            eprintln!("{dv:.2} {rep:?}");
+            assert!(rep.converged, "dv {dv}: {rep:?}");
+            assert!(rep.kkt <= 1e-6 && rep.vol_err <= 1e-10);
+            assert!(rep.energy.total() > 0.0);
+        }
+    }
 }
