@@ -1,6 +1,7 @@
 //! Minimizers behind one interface, and the convergence report every solve returns.
 
 pub mod cg_descent;
+pub mod lbfgs;
 
 use serde::{Deserialize, Serialize};
 
