@@ -4,6 +4,7 @@ pub mod cg_descent;
 pub mod precond;
 pub mod constrained;
 pub mod newton;
+pub mod lbfgs;
 
 use serde::{Deserialize, Serialize};
 
