@@ -13,6 +13,7 @@ pub mod model;
 pub mod pathway;
 pub mod render;
 pub mod rng;
+pub mod rundir;
 pub mod scene;
 pub mod solve;
 pub mod study;

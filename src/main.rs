@@ -1,1 +1,279 @@
-fn main() {}
+//! `pollen`: the command-line front end. Each subcommand parses its arguments into a library
+//! spec and calls the library; errors are reported once, as one line, with a non-zero exit.
+
+use anyhow::{bail, Context, Result};
+use clap::{Parser, Subcommand};
+use pollen::aperture::{parse_fraction, ApertureSpec, Psi};
+use pollen::mesh::{ply, sphere, Topology};
+use pollen::model::{Material, Model, Workspace};
+use pollen::pathway::{parse_volumes, PathwayOptions};
+use pollen::solve::{SolverKind, Tolerances};
+use pollen::study::{self, FoldSpec, MeshInput};
+use std::path::PathBuf;
+use std::time::Instant;
+
+#[derive(Parser)]
+#[command(name = "pollen", version, about = "Elastic model of pollen-grain infolding (harmomegathy)")]
+struct Cli {
+    /// Less output (no per-step progress).
+    #[arg(long, global = true)]
+    quiet: bool,
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Build a sphere triangulation and print its statistics.
+    Mesh {
+        /// (R0/a)^2, a the mean edge length.
+        #[arg(long, default_value_t = 592.4)]
+        r2: f64,
+        #[arg(long, default_value_t = study::MESH_SEED)]
+        seed: u64,
+        /// Write the mesh here (binary PLY).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Print statistics as one JSON object.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Energy parts and volume of a shape, labels taken from the rest mesh.
+    Energy {
+        #[arg(long)]
+        rest: PathBuf,
+        #[arg(long)]
+        shape: PathBuf,
+        #[arg(long)]
+        gamma: f64,
+        #[arg(long)]
+        f: f64,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Fold a grain along a volume pathway and write a run directory.
+    Fold(FoldArgs),
+    /// Time energy+gradient and Hessian assembly on a mesh.
+    Bench {
+        #[arg(long, default_value_t = 592.4)]
+        r2: f64,
+        #[arg(long, default_value_t = 200)]
+        repeats: usize,
+    },
+}
+
+#[derive(clap::Args)]
+struct FoldArgs {
+    /// Number of apertures (0 = homogeneous shell).
+    #[arg(long, default_value_t = 3)]
+    n: usize,
+    /// Aperture area fraction A_ap/A0 (decimal or ratio, e.g. 1/3).
+    #[arg(long, default_value = "1/3", value_parser = parse_fraction)]
+    area: f64,
+    /// Aperture shape Psi (inf = colpus, 1 = pore).
+    #[arg(long, default_value = "inf")]
+    psi: Psi,
+    /// FvK number gamma = eps_ex R0^2 / rho_ex.
+    #[arg(long)]
+    gamma: f64,
+    /// Aperture softness f.
+    #[arg(long)]
+    f: f64,
+    /// Target volumes: start:stop:step or a comma list of Delta V/V0.
+    #[arg(long, default_value = "0:0.35:0.01", value_parser = parse_volumes)]
+    dv: Vec<f64>,
+    /// Also sweep back (rehydrate) from the last shape.
+    #[arg(long)]
+    backward: bool,
+    /// Jitter before each step, in units of the mean edge length (cube edge).
+    #[arg(long, default_value_t = 0.0)]
+    jitter: f64,
+    /// Seed of the jitter.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Start from this shape (PLY, same topology) instead of the rest sphere.
+    #[arg(long)]
+    seed_shape: Option<PathBuf>,
+    /// Sphere mesh size (R0/a)^2.
+    #[arg(long, default_value_t = 592.4, conflicts_with = "mesh")]
+    r2: f64,
+    /// Use this rest mesh (PLY) instead of building a sphere.
+    #[arg(long)]
+    mesh: Option<PathBuf>,
+    /// Seed of the sphere mesh.
+    #[arg(long, default_value_t = study::MESH_SEED)]
+    mesh_seed: u64,
+    /// Delta V/V0 values whose shapes are written.
+    #[arg(long, value_delimiter = ',')]
+    save: Vec<f64>,
+    /// newton (default), cg-penalty (the paper's), cg-augmented, lbfgs-augmented.
+    #[arg(long, default_value = "newton")]
+    solver: SolverKind,
+    /// Relative stationarity tolerance.
+    #[arg(long, default_value_t = 1e-6)]
+    kkt_tol: f64,
+    /// Volume tolerance |V - Vt|/V0.
+    #[arg(long, default_value_t = 1e-10)]
+    vol_tol: f64,
+    /// Do not extrapolate start shapes from the last two solutions.
+    #[arg(long)]
+    no_predictor: bool,
+    #[arg(long)]
+    out: PathBuf,
+}
+
+fn main() {
+    let cli = Cli::parse();
+    if let Err(e) = run(cli) {
+        eprintln!("error: {e:#}");
+        std::process::exit(1);
+    }
+}
+
+fn run(cli: Cli) -> Result<()> {
+    match cli.cmd {
+        Cmd::Mesh { r2, seed, out, json } => {
+            let t = Instant::now();
+            let mesh = sphere::build(r2, 1.0, seed)?;
+            let topo = Topology::new(&mesh)?;
+            let stats = mesh.stats(&topo);
+            if let Some(p) = &out {
+                ply::write(p, &mesh, ply::PlyFormat::BinaryLittleEndian)?;
+            }
+            if json {
+                let mut v = serde_json::to_value(&stats)?;
+                v["seconds"] = serde_json::json!(t.elapsed().as_secs_f64());
+                println!("{v}");
+            } else {
+                println!("V {}  E {}  F {}  V-E+F {}", stats.vertices, stats.edges, stats.faces, stats.euler);
+                let hist: Vec<String> = stats.coordination.iter().map(|(k, c)| format!("{k}:{c}")).collect();
+                println!("coordination {}", hist.join(" "));
+                println!("edge min/a {:.4}  max/a {:.4}", stats.edge_min, stats.edge_max);
+                println!("R0/a {:.4}  (R0/a)^2 {:.2} (requested {r2})", stats.r0_over_a, stats.r2);
+            }
+        }
+        Cmd::Energy { rest, shape, gamma, f, json } => {
+            let rest_mesh = ply::read(&rest)?;
+            let topo = Topology::new(&rest_mesh).with_context(|| format!("{}", rest.display()))?;
+            let s = ply::read(&shape)?;
+            if s.n_vertices() != rest_mesh.n_vertices() || s.faces != rest_mesh.faces {
+                bail!(
+                    "{}: {} vertices / {} faces, but the rest mesh {} has {} / {} (or other faces)",
+                    shape.display(),
+                    s.n_vertices(),
+                    s.faces.len(),
+                    rest.display(),
+                    rest_mesh.n_vertices(),
+                    rest_mesh.faces.len()
+                );
+            }
+            let model = Model::new(&rest_mesh, &topo, Material { gamma, f })?;
+            model.check_shape(s.flat())?;
+            let e = model.energy(s.flat());
+            let v = model.volume(s.flat());
+            if json {
+                println!(
+                    "{}",
+                    serde_json::json!({"e_stretch": e.stretch, "e_bend": e.bend, "energy": e.total(),
+                        "volume": v, "v_over_v0": v / model.v0})
+                );
+            } else {
+                println!("E_stretch {:.10}  E_bend {:.10}  E {:.10}", e.stretch, e.bend, e.total());
+                println!("V {:.10}  V/V0 {:.10}", v, v / model.v0);
+            }
+        }
+        Cmd::Fold(a) => {
+            let spec = FoldSpec {
+                apertures: if a.n == 0 {
+                    ApertureSpec::None
+                } else {
+                    ApertureSpec::Colpi { n: a.n, area: a.area, psi: a.psi }
+                },
+                material: Material { gamma: a.gamma, f: a.f },
+                mesh: match a.mesh {
+                    Some(p) => MeshInput::File(p),
+                    None => MeshInput::Sphere { r2: a.r2, seed: a.mesh_seed },
+                },
+                pathway: PathwayOptions {
+                    dv: a.dv,
+                    backward: a.backward,
+                    jitter: a.jitter,
+                    seed: a.seed,
+                    predictor: !a.no_predictor,
+                    solver: a.solver,
+                    tolerances: Tolerances { kkt: a.kkt_tol, volume: a.vol_tol },
+                    save: a.save,
+                    ..Default::default()
+                },
+                seed_shape: a.seed_shape,
+                out: a.out,
+            };
+            let quiet = cli.quiet;
+            let info = study::fold(&spec, |s, i, n| {
+                let r = &s.report;
+                if !r.converged {
+                    eprintln!(
+                        "warning: {} dv={} did not converge ({:?}, kkt {:.2e}, vol_err {:.2e})",
+                        s.direction.name(), s.dv, r.stop, r.kkt, r.vol_err
+                    );
+                }
+                if !quiet {
+                    eprintln!(
+                        "[{i}/{n}] {} dv={:.4} E={:.6} it={} cg={} fact={} kkt={:.1e} {:.2}s",
+                        s.direction.name(), s.dv, r.energy.total(), r.iterations, r.cg_iterations,
+                        r.factorizations, r.kkt, r.seconds
+                    );
+                }
+            })?;
+            if !info.all_converged {
+                eprintln!("warning: {} step(s) did not converge: {:?}", info.unconverged.len(), info.unconverged);
+            }
+            println!("{} ({:.1} s)", spec.out.display(), info.wall_seconds);
+        }
+        Cmd::Bench { r2, repeats } => bench(r2, repeats)?,
+    }
+    Ok(())
+}
+
+/// Median wall time of `f` over `repeats` calls, in seconds.
+fn median(repeats: usize, mut f: impl FnMut()) -> f64 {
+    let mut t: Vec<f64> = (0..repeats.max(1))
+        .map(|_| {
+            let s = Instant::now();
+            f();
+            s.elapsed().as_secs_f64()
+        })
+        .collect();
+    t.sort_by(|a, b| a.total_cmp(b));
+    t[t.len() / 2]
+}
+
+fn bench(r2: f64, repeats: usize) -> Result<()> {
+    let spec = ApertureSpec::Colpi { n: 3, area: 1.0 / 3.0, psi: Psi(f64::INFINITY) };
+    let (rest, topo, _, _) = study::rest_mesh(&MeshInput::Sphere { r2, seed: study::MESH_SEED }, &spec)?;
+    let model = Model::new(&rest, &topo, Material { gamma: 7000.0, f: 0.01 })?;
+    let mut rng = pollen::rng::Rng::new(3);
+    let x: Vec<f64> = rest.flat().iter().map(|c| c + 0.01 * model.a * rng.range(-1.0, 1.0)).collect();
+    let mut g = vec![0.0; model.dim()];
+    let threads = rayon::current_num_threads();
+    let mut ws1 = Workspace::with_chunks(&model, 1);
+    let mut wsn = Workspace::new(&model);
+    let serial = median(repeats, || {
+        model.energy_grad(&x, &mut g, &mut ws1);
+    });
+    let parallel = median(repeats, || {
+        model.energy_grad(&x, &mut g, &mut wsn);
+    });
+    let mut h = model.hessian_pattern();
+    let hess = median(5, || model.assemble_hessian(&x, pollen::model::HessianKind::Exact, &mut h));
+    let psd = median(5, || model.assemble_hessian(&x, pollen::model::HessianKind::Psd, &mut h));
+    println!(
+        "{}",
+        serde_json::json!({
+            "vertices": model.n_vertices, "r2": r2, "threads": threads,
+            "energy_grad_serial_ms": serial * 1e3, "energy_grad_parallel_ms": parallel * 1e3,
+            "hessian_exact_ms": hess * 1e3, "hessian_psd_ms": psd * 1e3,
+        })
+    );
+    Ok(())
+}

@@ -15,7 +15,6 @@ pub struct Caps {
     /// (polar, azimuth) in rad.
     angles: Vec<[f64; 2]>,
     cos_r: f64,
-    radius: f64,
 }
 
 impl Caps {
@@ -47,7 +46,6 @@ impl Caps {
             centres,
             angles,
             cos_r: radius.cos(),
-            radius,
         })
     }
 }

@@ -5,6 +5,7 @@ pub mod precond;
 pub mod constrained;
 pub mod newton;
 pub mod lbfgs;
+pub mod penalty;
 
 use serde::{Deserialize, Serialize};
 
@@ -59,5 +60,100 @@ impl SolveReport {
     /// True if the solve met its convergence criterion.
     pub fn converged(&self) -> bool {
         self.stop == Stop::Converged
+    }
+}
+
+/// The constrained solvers a pathway can use.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum SolverKind {
+    /// Projected Newton-CG with a reused Cholesky preconditioner ([`newton`]); the default.
+    #[default]
+    Newton,
+    /// The paper's method: CG_DESCENT on E + lambda (V - Vt)^2 with lambda raised ([`penalty`]).
+    CgPenalty,
+    /// CG_DESCENT on the augmented Lagrangian.
+    CgAugmented,
+    /// L-BFGS on the augmented Lagrangian.
+    LbfgsAugmented,
+}
+
+impl std::str::FromStr for SolverKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "newton" => Ok(SolverKind::Newton),
+            "cg-penalty" | "cg_penalty" => Ok(SolverKind::CgPenalty),
+            "cg-augmented" | "cg_augmented" => Ok(SolverKind::CgAugmented),
+            "lbfgs-augmented" | "lbfgs_augmented" => Ok(SolverKind::LbfgsAugmented),
+            _ => Err(format!(
+                "unknown solver '{s}' (newton, cg-penalty, cg-augmented, lbfgs-augmented)"
+            )),
+        }
+    }
+}
+
+/// Tolerances shared by every constrained solver.
+#[derive(Clone, Copy, Debug, Serialize, Deserialize)]
+pub struct Tolerances {
+    /// Relative stationarity residual (see [`constrained`]).
+    pub kkt: f64,
+    /// |V - V_target| / V0.
+    pub volume: f64,
+}
+
+impl Default for Tolerances {
+    fn default() -> Self {
+        Tolerances {
+            kkt: 1e-6,
+            volume: 1e-10,
+        }
+    }
+}
+
+/// One constrained solver instance bound to a model (keeps factorizations between solves).
+pub enum VolumeSolver<'m> {
+    Newton(Box<newton::Newton<'m>>),
+    Penalty(&'m crate::model::Model, penalty::PenaltyOptions),
+}
+
+impl<'m> VolumeSolver<'m> {
+    /// Build the solver of `kind` with tolerances `tol`.
+    pub fn new(model: &'m crate::model::Model, kind: SolverKind, tol: Tolerances) -> crate::Result<Self> {
+        let pen = |inner, augmented| penalty::PenaltyOptions {
+            inner,
+            augmented,
+            kkt_tol: tol.kkt,
+            vol_tol: tol.volume,
+            ..Default::default()
+        };
+        Ok(match kind {
+            SolverKind::Newton => VolumeSolver::Newton(Box::new(newton::Newton::new(
+                model,
+                newton::NewtonOptions {
+                    kkt_tol: tol.kkt,
+                    vol_tol: tol.volume,
+                    ..Default::default()
+                },
+            )?)),
+            SolverKind::CgPenalty => VolumeSolver::Penalty(model, pen(penalty::Inner::CgDescent, false)),
+            SolverKind::CgAugmented => VolumeSolver::Penalty(model, pen(penalty::Inner::CgDescent, true)),
+            SolverKind::LbfgsAugmented => VolumeSolver::Penalty(model, pen(penalty::Inner::Lbfgs, true)),
+        })
+    }
+
+    /// Minimize E subject to V = v_target from (and overwriting) `x`.
+    pub fn solve(&mut self, x: &mut [f64], v_target: f64) -> crate::Result<constrained::ConstrainedReport> {
+        match self {
+            VolumeSolver::Newton(n) => n.solve(x, v_target),
+            VolumeSolver::Penalty(model, o) => Ok(penalty::solve(model, x, v_target, o)),
+        }
+    }
+
+    /// Tell the solver the shape jumped (seeding, jitter): cached factorizations are stale.
+    pub fn invalidate(&mut self) {
+        if let VolumeSolver::Newton(n) = self {
+            n.invalidate();
+        }
     }
 }
