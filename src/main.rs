@@ -80,8 +80,8 @@ struct FoldArgs {
     #[arg(long)]
     f: f64,
     /// Target volumes: start:stop:step or a comma list of Delta V/V0.
-    #[arg(long, default_value = "0:0.35:0.01", value_parser = parse_volumes)]
-    dv: Vec<f64>,
+    #[arg(long, default_value = "0:0.35:0.01", value_parser = parse_volume_list)]
+    dv: VolumeList,
     /// Also sweep back (rehydrate) from the last shape.
     #[arg(long)]
     backward: bool,
@@ -120,6 +120,14 @@ struct FoldArgs {
     no_predictor: bool,
     #[arg(long)]
     out: PathBuf,
+}
+
+/// A list of target volumes as one clap value.
+#[derive(Clone, Debug)]
+struct VolumeList(Vec<f64>);
+
+fn parse_volume_list(s: &str) -> std::result::Result<VolumeList, String> {
+    parse_volumes(s).map(VolumeList)
 }
 
 fn main() {
@@ -195,7 +203,7 @@ fn run(cli: Cli) -> Result<()> {
                     None => MeshInput::Sphere { r2: a.r2, seed: a.mesh_seed },
                 },
                 pathway: PathwayOptions {
-                    dv: a.dv,
+                    dv: a.dv.0,
                     backward: a.backward,
                     jitter: a.jitter,
                     seed: a.seed,

@@ -26,6 +26,10 @@ pub enum HessianKind {
     /// dropped (1 - l0/l clamped at 0), bending as rho max(cos(theta - theta0), 0) grad theta
     /// grad theta^T (Gauss-Newton). Used to build preconditioners.
     Psd,
+    /// Exact stretching (including the compressive geometric term, which carries the buckling
+    /// softening) with Gauss-Newton bending: cheap (no 12x12 second derivatives), close to the
+    /// exact Hessian, not always positive definite (callers shift it).
+    Preconditioner,
 }
 
 /// A symmetric sparse matrix on the vertex-block pattern of a model (full storage, CSC).
@@ -256,7 +260,7 @@ impl Model {
                 );
                 std::array::from_fn(|r| std::array::from_fn(|c| hm[(r, c)]))
             }
-            HessianKind::Psd => {
+            HessianKind::Psd | HessianKind::Preconditioner => {
                 let (c, s, g) = theta_gradient(&local);
                 let w = (rho * (c * cos0 + s * sin0)).max(0.0);
                 std::array::from_fn(|r| std::array::from_fn(|cc| w * g[r] * g[cc]))

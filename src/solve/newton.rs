@@ -46,6 +46,9 @@ pub struct NewtonOptions {
     /// Largest displacement of any vertex in one iteration, in units of the mean edge length a
     /// (default 0.5).
     pub max_step: f64,
+    /// Largest relative inner residual at which CG stops (forcing term: the inner solve is
+    /// stopped when |res|_M <= min(forcing, sqrt(kkt)) |res0|_M; default 0.5).
+    pub forcing: f64,
 }
 
 impl Default for NewtonOptions {
@@ -57,6 +60,7 @@ impl Default for NewtonOptions {
             max_cg: 300,
             refactor_cg: 60,
             max_step: 0.5,
+            forcing: 0.5,
         }
     }
 }
@@ -75,6 +79,8 @@ pub struct Newton<'m> {
     evaluations: usize,
     rigid: Vec<Vec<f64>>,
     buf: Buffers,
+    /// Print one line per iteration to stderr (set by POLLEN_TRACE=1).
+    trace: bool,
 }
 
 struct Buffers {
@@ -112,6 +118,7 @@ impl<'m> Newton<'m> {
             factorizations: 0,
             evaluations: 0,
             rigid: vec![v(); 6],
+            trace: std::env::var_os("POLLEN_TRACE").is_some(),
             buf: Buffers {
                 g: v(),
                 gv: v(),
@@ -136,12 +143,32 @@ impl<'m> Newton<'m> {
         self.stale = true;
     }
 
-    fn refactor(&mut self, x: &[f64]) -> Result<()> {
-        self.model.assemble_hessian(x, HessianKind::Psd, &mut self.hess);
-        let shift = 1e-8 * self.hess.max_diagonal();
-        self.hess.add_diagonal(shift);
-        self.chol.factorize(&self.hess)?;
-        self.factorizations += 1;
+    /// Factorize P = H_pre(x) - mu hess V(x) + delta I, with H_pre the cheap near-exact Hessian
+    /// ([`HessianKind::Preconditioner`]) and the smallest delta in 1e-8, 1e-5, 1e-3, 1e-1 times
+    /// the largest diagonal entry for which the Cholesky factorization succeeds; falls back to
+    /// the positive semidefinite Gauss-Newton matrix.
+    fn refactor(&mut self, x: &[f64], mu: f64) -> Result<()> {
+        self.model.assemble_hessian(x, HessianKind::Preconditioner, &mut self.hess);
+        self.model.add_volume_hessian(x, -mu, &mut self.hess);
+        let scale = self.hess.max_diagonal();
+        let mut added = 0.0;
+        let mut done = false;
+        for rel in [1e-8, 1e-5, 1e-3, 1e-1] {
+            self.hess.add_diagonal(rel * scale - added);
+            added = rel * scale;
+            self.factorizations += 1;
+            if self.chol.factorize(&self.hess).is_ok() {
+                done = true;
+                break;
+            }
+        }
+        if !done {
+            self.model.assemble_hessian(x, HessianKind::Psd, &mut self.hess);
+            let shift = 1e-8 * self.hess.max_diagonal();
+            self.hess.add_diagonal(shift);
+            self.chol.factorize(&self.hess)?;
+            self.factorizations += 1;
+        }
         self.stale = false;
         self.have_factor = true;
         Ok(())
@@ -268,7 +295,7 @@ impl<'m> Newton<'m> {
                 break (Stop::MaxIterations, kkt, vol_err, mu, e);
             }
             if self.stale || !self.have_factor {
-                self.refactor(x)?;
+                self.refactor(x, mu)?;
             }
             self.rigid_basis(x);
             for ((r, g), gv) in self.buf.r.iter_mut().zip(&self.buf.g).zip(&self.buf.gv) {
@@ -356,6 +383,13 @@ impl<'m> Newton<'m> {
                 }
             }
             self.buf.d = d;
+            if self.trace {
+                eprintln!(
+                    "  newton it {it}: kkt {kkt:.2e} vol {vol_err:.2e} cg {cg_iters} neg {negative} \
+                     alpha {alpha:.3} capped {} accepted {accepted}",
+                    dmax > cap
+                );
+            }
             if accepted {
                 x.copy_from_slice(&self.buf.xt);
                 fails = 0;
@@ -389,7 +423,7 @@ impl<'m> Newton<'m> {
     /// right-hand side on entry. Returns (iterations, negative curvature met).
     fn projected_cg(&mut self, x: &[f64], mu: f64, res: &mut [f64], kkt: f64, ok: &mut bool) -> (usize, bool) {
         let o = self.options.clone();
-        let eta = kkt.sqrt().clamp(1e-6, 0.5);
+        let eta = kkt.sqrt().clamp(1e-6, self.options.forcing);
         self.buf.dt.fill(0.0);
         let mut z = std::mem::take(&mut self.buf.z);
         z.copy_from_slice(res);
