@@ -89,10 +89,11 @@
 //! F = 140 against the formula's 145 at r2 = 5, and 432 against 435 at r2 = 15. The paper's
 //! counts fit its formula to 0.02 %.
 //!
-//! **Build times.** Single-threaded, optimized dev profile, on a shared 2-core machine (so
-//! noisy: the table gives the range over three runs). All four paper sizes need the step-6 rebuild, so each is built twice; one pass at
-//! 1044.6 takes about 1.2 s. Time grows linearly with V. Meshes up to r2 = 60 build in under
-//! 0.05 s. Threads did not seem worth it.
+//! **Build times.** Single-threaded, optimized dev profile, on a shared 2-core machine. That
+//! makes them noisy: the table gives the range over three runs. All four paper sizes need
+//! the step-6 rebuild, so each is built twice; one pass at 1044.6 takes about 1.2 s. Time
+//! grows linearly with V. Meshes up to r2 = 60 build in under 0.05 s. Threads did not seem
+//! worth it.
 //!
 //! **Determinism.** There are no hash maps and no threads, so the same seed gives the same
 //! bytes on the same platform. Only `sin`, `cos` and `sqrt` come from the platform's libm.
