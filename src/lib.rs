@@ -4,6 +4,10 @@
 //! -> [`solve`] (constrained minimization) -> [`pathway`] (volume sweeps) -> [`analysis`]
 //! (descriptors, regimes) -> data files -> [`render`] (figures).
 
+// `!(x > 0.0)` is used deliberately throughout: it rejects NaN together with the out-of-range
+// values, which `x <= 0.0` would let through.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
 pub mod analysis;
 pub mod aperture;
 pub mod contact;

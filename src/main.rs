@@ -13,7 +13,11 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 #[derive(Parser)]
-#[command(name = "pollen", version, about = "Elastic model of pollen-grain infolding (harmomegathy)")]
+#[command(
+    name = "pollen",
+    version,
+    about = "Elastic model of pollen-grain infolding (harmomegathy)"
+)]
 struct Cli {
     /// Less output (no per-step progress).
     #[arg(long, global = true)]
@@ -140,7 +144,12 @@ fn main() {
 
 fn run(cli: Cli) -> Result<()> {
     match cli.cmd {
-        Cmd::Mesh { r2, seed, out, json } => {
+        Cmd::Mesh {
+            r2,
+            seed,
+            out,
+            json,
+        } => {
             let t = Instant::now();
             let mesh = sphere::build(r2, 1.0, seed)?;
             let topo = Topology::new(&mesh)?;
@@ -153,14 +162,33 @@ fn run(cli: Cli) -> Result<()> {
                 v["seconds"] = serde_json::json!(t.elapsed().as_secs_f64());
                 println!("{v}");
             } else {
-                println!("V {}  E {}  F {}  V-E+F {}", stats.vertices, stats.edges, stats.faces, stats.euler);
-                let hist: Vec<String> = stats.coordination.iter().map(|(k, c)| format!("{k}:{c}")).collect();
+                println!(
+                    "V {}  E {}  F {}  V-E+F {}",
+                    stats.vertices, stats.edges, stats.faces, stats.euler
+                );
+                let hist: Vec<String> = stats
+                    .coordination
+                    .iter()
+                    .map(|(k, c)| format!("{k}:{c}"))
+                    .collect();
                 println!("coordination {}", hist.join(" "));
-                println!("edge min/a {:.4}  max/a {:.4}", stats.edge_min, stats.edge_max);
-                println!("R0/a {:.4}  (R0/a)^2 {:.2} (requested {r2})", stats.r0_over_a, stats.r2);
+                println!(
+                    "edge min/a {:.4}  max/a {:.4}",
+                    stats.edge_min, stats.edge_max
+                );
+                println!(
+                    "R0/a {:.4}  (R0/a)^2 {:.2} (requested {r2})",
+                    stats.r0_over_a, stats.r2
+                );
             }
         }
-        Cmd::Energy { rest, shape, gamma, f, json } => {
+        Cmd::Energy {
+            rest,
+            shape,
+            gamma,
+            f,
+            json,
+        } => {
             let rest_mesh = ply::read(&rest)?;
             let topo = Topology::new(&rest_mesh).with_context(|| format!("{}", rest.display()))?;
             let s = ply::read(&shape)?;
@@ -186,7 +214,12 @@ fn run(cli: Cli) -> Result<()> {
                         "volume": v, "v_over_v0": v / model.v0})
                 );
             } else {
-                println!("E_stretch {:.10}  E_bend {:.10}  E {:.10}", e.stretch, e.bend, e.total());
+                println!(
+                    "E_stretch {:.10}  E_bend {:.10}  E {:.10}",
+                    e.stretch,
+                    e.bend,
+                    e.total()
+                );
                 println!("V {:.10}  V/V0 {:.10}", v, v / model.v0);
             }
         }
@@ -195,12 +228,22 @@ fn run(cli: Cli) -> Result<()> {
                 apertures: if a.n == 0 {
                     ApertureSpec::None
                 } else {
-                    ApertureSpec::Colpi { n: a.n, area: a.area, psi: a.psi }
+                    ApertureSpec::Colpi {
+                        n: a.n,
+                        area: a.area,
+                        psi: a.psi,
+                    }
                 },
-                material: Material { gamma: a.gamma, f: a.f },
+                material: Material {
+                    gamma: a.gamma,
+                    f: a.f,
+                },
                 mesh: match a.mesh {
                     Some(p) => MeshInput::File(p),
-                    None => MeshInput::Sphere { r2: a.r2, seed: a.mesh_seed },
+                    None => MeshInput::Sphere {
+                        r2: a.r2,
+                        seed: a.mesh_seed,
+                    },
                 },
                 pathway: PathwayOptions {
                     dv: a.dv.0,
@@ -209,7 +252,10 @@ fn run(cli: Cli) -> Result<()> {
                     seed: a.seed,
                     predictor: !a.no_predictor,
                     solver: a.solver,
-                    tolerances: Tolerances { kkt: a.kkt_tol, volume: a.vol_tol },
+                    tolerances: Tolerances {
+                        kkt: a.kkt_tol,
+                        volume: a.vol_tol,
+                    },
                     save: a.save,
                     ..Default::default()
                 },
@@ -222,19 +268,33 @@ fn run(cli: Cli) -> Result<()> {
                 if !r.converged {
                     eprintln!(
                         "warning: {} dv={} did not converge ({:?}, kkt {:.2e}, vol_err {:.2e})",
-                        s.direction.name(), s.dv, r.stop, r.kkt, r.vol_err
+                        s.direction.name(),
+                        s.dv,
+                        r.stop,
+                        r.kkt,
+                        r.vol_err
                     );
                 }
                 if !quiet {
                     eprintln!(
                         "[{i}/{n}] {} dv={:.4} E={:.6} it={} cg={} fact={} kkt={:.1e} {:.2}s",
-                        s.direction.name(), s.dv, r.energy.total(), r.iterations, r.cg_iterations,
-                        r.factorizations, r.kkt, r.seconds
+                        s.direction.name(),
+                        s.dv,
+                        r.energy.total(),
+                        r.iterations,
+                        r.cg_iterations,
+                        r.factorizations,
+                        r.kkt,
+                        r.seconds
                     );
                 }
             })?;
             if !info.all_converged {
-                eprintln!("warning: {} step(s) did not converge: {:?}", info.unconverged.len(), info.unconverged);
+                eprintln!(
+                    "warning: {} step(s) did not converge: {:?}",
+                    info.unconverged.len(),
+                    info.unconverged
+                );
             }
             println!("{} ({:.1} s)", spec.out.display(), info.wall_seconds);
         }
@@ -257,11 +317,32 @@ fn median(repeats: usize, mut f: impl FnMut()) -> f64 {
 }
 
 fn bench(r2: f64, repeats: usize) -> Result<()> {
-    let spec = ApertureSpec::Colpi { n: 3, area: 1.0 / 3.0, psi: Psi(f64::INFINITY) };
-    let (rest, topo, _, _) = study::rest_mesh(&MeshInput::Sphere { r2, seed: study::MESH_SEED }, &spec)?;
-    let model = Model::new(&rest, &topo, Material { gamma: 7000.0, f: 0.01 })?;
+    let spec = ApertureSpec::Colpi {
+        n: 3,
+        area: 1.0 / 3.0,
+        psi: Psi(f64::INFINITY),
+    };
+    let (rest, topo, _, _) = study::rest_mesh(
+        &MeshInput::Sphere {
+            r2,
+            seed: study::MESH_SEED,
+        },
+        &spec,
+    )?;
+    let model = Model::new(
+        &rest,
+        &topo,
+        Material {
+            gamma: 7000.0,
+            f: 0.01,
+        },
+    )?;
     let mut rng = pollen::rng::Rng::new(3);
-    let x: Vec<f64> = rest.flat().iter().map(|c| c + 0.01 * model.a * rng.range(-1.0, 1.0)).collect();
+    let x: Vec<f64> = rest
+        .flat()
+        .iter()
+        .map(|c| c + 0.01 * model.a * rng.range(-1.0, 1.0))
+        .collect();
     let mut g = vec![0.0; model.dim()];
     let threads = rayon::current_num_threads();
     let mut ws1 = Workspace::with_chunks(&model, 1);
@@ -273,8 +354,12 @@ fn bench(r2: f64, repeats: usize) -> Result<()> {
         model.energy_grad(&x, &mut g, &mut wsn);
     });
     let mut h = model.hessian_pattern();
-    let hess = median(5, || model.assemble_hessian(&x, pollen::model::HessianKind::Exact, &mut h));
-    let psd = median(5, || model.assemble_hessian(&x, pollen::model::HessianKind::Psd, &mut h));
+    let hess = median(5, || {
+        model.assemble_hessian(&x, pollen::model::HessianKind::Exact, &mut h)
+    });
+    let psd = median(5, || {
+        model.assemble_hessian(&x, pollen::model::HessianKind::Psd, &mut h)
+    });
     println!(
         "{}",
         serde_json::json!({

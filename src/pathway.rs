@@ -133,10 +133,17 @@ pub fn check_volumes(dv: &[f64]) -> Result<()> {
     }
     for w in dv.windows(2) {
         if !(w[1] > w[0]) {
-            return Err(Error::param("dv", format!("{:?}", dv), "target volumes must increase"));
+            return Err(Error::param(
+                "dv",
+                format!("{:?}", dv),
+                "target volumes must increase",
+            ));
         }
     }
-    if let Some(v) = dv.iter().find(|v| !(v.is_finite() && **v >= 0.0 && **v < 1.0)) {
+    if let Some(v) = dv
+        .iter()
+        .find(|v| !(v.is_finite() && **v >= 0.0 && **v < 1.0))
+    {
         return Err(Error::param("dv", v, "Delta V/V0 must lie in [0, 1)"));
     }
     Ok(())
@@ -148,7 +155,11 @@ pub fn parse_volumes(s: &str) -> std::result::Result<Vec<f64>, String> {
     if parts.len() == 3 {
         let p: Vec<f64> = parts
             .iter()
-            .map(|t| t.trim().parse::<f64>().map_err(|_| format!("bad number '{t}' in '{s}'")))
+            .map(|t| {
+                t.trim()
+                    .parse::<f64>()
+                    .map_err(|_| format!("bad number '{t}' in '{s}'"))
+            })
             .collect::<std::result::Result<_, _>>()?;
         let (a, b, h) = (p[0], p[1], p[2]);
         if !(h > 0.0) || b < a {
@@ -159,7 +170,11 @@ pub fn parse_volumes(s: &str) -> std::result::Result<Vec<f64>, String> {
         Ok((0..=n).map(|k| round12(a + k as f64 * h)).collect())
     } else {
         s.split(',')
-            .map(|t| t.trim().parse::<f64>().map_err(|_| format!("bad number '{t}' in '{s}'")))
+            .map(|t| {
+                t.trim()
+                    .parse::<f64>()
+                    .map_err(|_| format!("bad number '{t}' in '{s}'"))
+            })
             .collect()
     }
 }
@@ -185,7 +200,11 @@ pub fn run(
     check_volumes(&o.dv)?;
     model.check_shape(x0)?;
     if !(o.jitter.is_finite() && o.jitter >= 0.0 && o.jitter < 1.0) {
-        return Err(Error::param("jitter", o.jitter, "jitter must lie in [0, 1) edge lengths"));
+        return Err(Error::param(
+            "jitter",
+            o.jitter,
+            "jitter must lie in [0, 1) edge lengths",
+        ));
     }
     let mut solver = VolumeSolver::new(model, o.solver, o.tolerances)?;
     let mut rng = Rng::new(o.seed);
@@ -226,9 +245,8 @@ pub fn run(
         }
         let v_target = model.v0 * (1.0 - dv);
         let mut report = solver.solve(&mut x, v_target)?;
-        if !report.converged && o.predictor && last.is_some() {
+        if let (false, true, Some((_, xl))) = (report.converged, o.predictor, &last) {
             // Retry from the previous solution without extrapolation.
-            let (_, xl) = last.as_ref().expect("checked");
             let mut xr = xl.clone();
             solver.invalidate();
             let mut retry = solver.solve(&mut xr, v_target)?;
@@ -241,7 +259,9 @@ pub fn run(
             }
         }
         if !x.iter().all(|c| c.is_finite()) {
-            return Err(Error::Numerical(format!("non-finite shape at Delta V/V0 = {dv}")));
+            return Err(Error::Numerical(format!(
+                "non-finite shape at Delta V/V0 = {dv}"
+            )));
         }
         let step = Step {
             direction: d,
@@ -265,7 +285,8 @@ pub fn run(
         path.steps.push(step);
         prev = last.take();
         last = Some((dv, x.clone()));
-        if o.stop_after_failures > 0 && failures >= o.stop_after_failures && d == Direction::Forward {
+        if o.stop_after_failures > 0 && failures >= o.stop_after_failures && d == Direction::Forward
+        {
             break;
         }
     }

@@ -129,13 +129,19 @@ fn io(path: &Path) -> impl Fn(std::io::Error) -> Error + '_ {
 
 /// Write a CSV of serializable rows, refusing non-finite numbers.
 pub fn write_csv<T: Serialize>(path: &Path, rows: &[T]) -> Result<()> {
-    let mut w = csv::Writer::from_path(path).map_err(|e| Error::io(path, std::io::Error::other(e)))?;
+    let mut w =
+        csv::Writer::from_path(path).map_err(|e| Error::io(path, std::io::Error::other(e)))?;
     for r in rows {
-        let v = serde_json::to_value(r).map_err(|e| Error::Numerical(format!("{}: {e}", path.display())))?;
+        let v = serde_json::to_value(r)
+            .map_err(|e| Error::Numerical(format!("{}: {e}", path.display())))?;
         if has_non_finite(&v) {
-            return Err(Error::Numerical(format!("{}: refusing to write a NaN or infinite value", path.display())));
+            return Err(Error::Numerical(format!(
+                "{}: refusing to write a NaN or infinite value",
+                path.display()
+            )));
         }
-        w.serialize(r).map_err(|e| Error::io(path, std::io::Error::other(e)))?;
+        w.serialize(r)
+            .map_err(|e| Error::io(path, std::io::Error::other(e)))?;
     }
     w.flush().map_err(io(path))
 }
@@ -152,7 +158,8 @@ fn has_non_finite(v: &serde_json::Value) -> bool {
 
 /// Write a JSON file (pretty, full precision).
 pub fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<()> {
-    let s = serde_json::to_string_pretty(value).map_err(|e| Error::Numerical(format!("{}: {e}", path.display())))?;
+    let s = serde_json::to_string_pretty(value)
+        .map_err(|e| Error::Numerical(format!("{}: {e}", path.display())))?;
     std::fs::write(path, s + "\n").map_err(io(path))
 }
 
@@ -166,7 +173,10 @@ pub struct RunOutput<'a> {
 
 /// Write the run directory `dir` atomically (temporary sibling, then rename).
 pub fn write(dir: &Path, out: &RunOutput) -> Result<()> {
-    let parent = dir.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let parent = dir
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
     std::fs::create_dir_all(parent).map_err(io(parent))?;
     let name = dir
         .file_name()
@@ -178,14 +188,19 @@ pub fn write(dir: &Path, out: &RunOutput) -> Result<()> {
         std::fs::remove_dir_all(&tmp).map_err(io(&tmp))?;
     }
     std::fs::create_dir_all(tmp.join("shapes")).map_err(io(&tmp))?;
-    ply::write(&tmp.join("rest.ply"), out.rest, ply::PlyFormat::BinaryLittleEndian)?;
+    ply::write(
+        &tmp.join("rest.ply"),
+        out.rest,
+        ply::PlyFormat::BinaryLittleEndian,
+    )?;
     let shapes = &out.path.all_shapes;
     write_csv(&tmp.join("pathway.csv"), &rows(out.model, out.path, shapes))?;
     for (d, dv, x) in &out.path.shapes {
         let mut m = out.rest.clone();
         m.set_flat(x);
         ply::write(
-            &tmp.join("shapes").join(format!("{}_{}.ply", d.name(), dv_label(*dv))),
+            &tmp.join("shapes")
+                .join(format!("{}_{}.ply", d.name(), dv_label(*dv))),
             &m,
             ply::PlyFormat::BinaryLittleEndian,
         )?;

@@ -24,16 +24,26 @@ pub enum MeshInput {
 }
 
 /// Build or read the rest mesh, check it, label it. Returns (mesh, topology, label report).
-pub fn rest_mesh(input: &MeshInput, apertures: &ApertureSpec) -> Result<(Mesh, Topology, LabelReport, MeshSource)> {
+pub fn rest_mesh(
+    input: &MeshInput,
+    apertures: &ApertureSpec,
+) -> Result<(Mesh, Topology, LabelReport, MeshSource)> {
     let (mut mesh, source) = match input {
-        MeshInput::Sphere { r2, seed } => (sphere::build(*r2, 1.0, *seed)?, MeshSource::Sphere { r2: *r2, seed: *seed }),
+        MeshInput::Sphere { r2, seed } => (
+            sphere::build(*r2, 1.0, *seed)?,
+            MeshSource::Sphere {
+                r2: *r2,
+                seed: *seed,
+            },
+        ),
         MeshInput::File(p) => (ply::read(p)?, MeshSource::File { path: p.clone() }),
     };
     mesh.check_finite()?;
     let topo = Topology::new(&mesh)?;
     if mesh.volume() <= 0.0 {
         return Err(Error::Mesh(
-            "enclosed volume is not positive: faces must be counter-clockwise seen from outside".into(),
+            "enclosed volume is not positive: faces must be counter-clockwise seen from outside"
+                .into(),
         ));
     }
     let geometry = apertures.build()?;

@@ -22,17 +22,26 @@ impl Caps {
     pub fn new(centres_deg: &[[f64; 2]], radius_deg: f64) -> Result<Caps> {
         check_count(centres_deg.len())?;
         if !(radius_deg > 0.0 && radius_deg < 90.0) {
-            return Err(Error::param("radius_deg", radius_deg, "the cap radius must lie in (0, 90) degrees"));
+            return Err(Error::param(
+                "radius_deg",
+                radius_deg,
+                "the cap radius must lie in (0, 90) degrees",
+            ));
         }
         let radius = radius_deg.to_radians();
-        let angles: Vec<[f64; 2]> = centres_deg.iter().map(|c| [c[0].to_radians(), c[1].to_radians()]).collect();
+        let angles: Vec<[f64; 2]> = centres_deg
+            .iter()
+            .map(|c| [c[0].to_radians(), c[1].to_radians()])
+            .collect();
         let centres: Vec<[f64; 3]> = angles
             .iter()
             .map(|&[t, p]| [t.sin() * p.cos(), t.sin() * p.sin(), t.cos()])
             .collect();
         for i in 0..centres.len() {
             for j in 0..i {
-                let d = crate::mesh::dot(centres[i], centres[j]).clamp(-1.0, 1.0).acos();
+                let d = crate::mesh::dot(centres[i], centres[j])
+                    .clamp(-1.0, 1.0)
+                    .acos();
                 if d < 2.0 * radius {
                     return Err(Error::param(
                         "radius_deg",
@@ -97,11 +106,16 @@ mod tests {
         let caps = Caps::new(&[[90.0, 0.0], [30.0, 120.0], [150.0, 240.0]], 25.0).unwrap();
         let mut m = sphere(4);
         let r = label(&mut m, &caps);
-        assert!((r.area_fraction_mesh - caps.area_fraction()).abs() < 0.02, "{r:?}");
+        assert!(
+            (r.area_fraction_mesh - caps.area_fraction()).abs() < 0.02,
+            "{r:?}"
+        );
         assert!(r.faces_per_aperture.iter().all(|&c| c > 0));
         // Only the equatorial cap meets the equator, over 2 x 25 degrees.
         assert!((caps.equatorial_span() - 50f64.to_radians()).abs() < 1e-12);
-        let err = Caps::new(&[[90.0, 0.0], [90.0, 30.0]], 20.0).unwrap_err().to_string();
+        let err = Caps::new(&[[90.0, 0.0], [90.0, 30.0]], 20.0)
+            .unwrap_err()
+            .to_string();
         assert!(err.contains("overlap"), "{err}");
     }
 }

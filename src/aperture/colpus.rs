@@ -46,7 +46,11 @@ impl Colpi {
             ));
         }
         if !(psi > 0.0) || psi.is_nan() {
-            return Err(Error::param("psi", psi, "the aperture shape parameter must be > 0 (or inf)"));
+            return Err(Error::param(
+                "psi",
+                psi,
+                "the aperture shape parameter must be > 0 (or inf)",
+            ));
         }
         Ok(Colpi {
             n,
@@ -151,16 +155,33 @@ mod tests {
     #[test]
     fn placement_follows_the_si_formula() {
         let c = Colpi::new(3, 1.0 / 3.0, f64::INFINITY).unwrap();
-        let dir = |phi: f64, theta: f64| [theta.sin() * phi.cos(), theta.sin() * phi.sin(), theta.cos()];
+        let dir = |phi: f64, theta: f64| {
+            [
+                theta.sin() * phi.cos(),
+                theta.sin() * phi.sin(),
+                theta.cos(),
+            ]
+        };
         let alpha = 2.0 * PI / 3.0;
         for k in 0..3 {
             let centre = c.centre_azimuth(k);
             assert_eq!(c.locate(dir(centre, PI / 2.0)), Some(k));
-            assert_eq!(c.locate(dir(centre, 0.05)), Some(k), "colpi reach the poles");
-            assert_eq!(c.locate(dir(k as f64 * alpha + c.phi_c() + 0.01, PI / 2.0)), None);
+            assert_eq!(
+                c.locate(dir(centre, 0.05)),
+                Some(k),
+                "colpi reach the poles"
+            );
+            assert_eq!(
+                c.locate(dir(k as f64 * alpha + c.phi_c() + 0.01, PI / 2.0)),
+                None
+            );
         }
         let pore = Colpi::new(3, 1.0 / 3.0, 1.0).unwrap();
-        assert_eq!(pore.locate(dir(pore.centre_azimuth(0), 0.3)), None, "pores stay near the equator");
+        assert_eq!(
+            pore.locate(dir(pore.centre_azimuth(0), 0.3)),
+            None,
+            "pores stay near the equator"
+        );
     }
 
     #[test]
@@ -174,9 +195,18 @@ mod tests {
 
     #[test]
     fn bad_parameters_are_named() {
-        assert!(Colpi::new(3, 1.0, f64::INFINITY).unwrap_err().to_string().contains("area"));
+        assert!(Colpi::new(3, 1.0, f64::INFINITY)
+            .unwrap_err()
+            .to_string()
+            .contains("area"));
         assert!(Colpi::new(3, 0.0, f64::INFINITY).is_err());
-        assert!(Colpi::new(9, 0.3, f64::INFINITY).unwrap_err().to_string().contains("n = 9"));
-        assert!(Colpi::new(3, 0.3, -1.0).unwrap_err().to_string().contains("psi"));
+        assert!(Colpi::new(9, 0.3, f64::INFINITY)
+            .unwrap_err()
+            .to_string()
+            .contains("n = 9"));
+        assert!(Colpi::new(3, 0.3, -1.0)
+            .unwrap_err()
+            .to_string()
+            .contains("psi"));
     }
 }

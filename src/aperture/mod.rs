@@ -65,7 +65,10 @@ impl std::str::FromStr for Psi {
     fn from_str(s: &str) -> std::result::Result<Psi, String> {
         match s.trim().to_ascii_lowercase().as_str() {
             "inf" | "infinity" | "∞" => Ok(Psi(f64::INFINITY)),
-            t => t.parse::<f64>().map(Psi).map_err(|_| format!("psi must be a number or 'inf', got '{s}'")),
+            t => t
+                .parse::<f64>()
+                .map(Psi)
+                .map_err(|_| format!("psi must be a number or 'inf', got '{s}'")),
         }
     }
 }
@@ -84,11 +87,18 @@ impl std::fmt::Display for Psi {
 pub fn parse_fraction(s: &str) -> std::result::Result<f64, String> {
     let s = s.trim();
     let v = if let Some((a, b)) = s.split_once('/') {
-        let a: f64 = a.trim().parse().map_err(|_| format!("bad numerator in '{s}'"))?;
-        let b: f64 = b.trim().parse().map_err(|_| format!("bad denominator in '{s}'"))?;
+        let a: f64 = a
+            .trim()
+            .parse()
+            .map_err(|_| format!("bad numerator in '{s}'"))?;
+        let b: f64 = b
+            .trim()
+            .parse()
+            .map_err(|_| format!("bad denominator in '{s}'"))?;
         a / b
     } else {
-        s.parse().map_err(|_| format!("'{s}' is not a number or a ratio like 1/3"))?
+        s.parse()
+            .map_err(|_| format!("'{s}' is not a number or a ratio like 1/3"))?
     };
     Ok(v)
 }
@@ -120,7 +130,9 @@ impl ApertureSpec {
     pub fn build(&self) -> Result<Box<dyn ApertureGeometry>> {
         match self {
             ApertureSpec::None => Ok(Box::new(colpus::Colpi::none())),
-            ApertureSpec::Colpi { n, area, psi } => Ok(Box::new(colpus::Colpi::new(*n, *area, psi.0)?)),
+            ApertureSpec::Colpi { n, area, psi } => {
+                Ok(Box::new(colpus::Colpi::new(*n, *area, psi.0)?))
+            }
             ApertureSpec::Caps {
                 centres_deg,
                 radius_deg,
@@ -176,7 +188,11 @@ pub fn label(mesh: &mut Mesh, geometry: &dyn ApertureGeometry) -> LabelReport {
     LabelReport {
         area_fraction_geometry: geometry.area_fraction(),
         area_fraction_mesh: area_ap / area,
-        aperture_vertices: mesh.vertex_region.iter().filter(|r| **r == Region::Aperture).count(),
+        aperture_vertices: mesh
+            .vertex_region
+            .iter()
+            .filter(|r| **r == Region::Aperture)
+            .count(),
         aperture_faces: per.iter().sum(),
         faces_per_aperture: per,
     }
@@ -200,7 +216,11 @@ pub fn spherical(p: [f64; 3]) -> (f64, f64) {
 
 pub(crate) fn check_count(n: usize) -> Result<()> {
     if n > 8 {
-        return Err(Error::param("n", n, "the number of apertures must be 0..=8"));
+        return Err(Error::param(
+            "n",
+            n,
+            "the number of apertures must be 0..=8",
+        ));
     }
     Ok(())
 }

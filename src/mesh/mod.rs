@@ -112,7 +112,11 @@ impl Topology {
                 };
                 if a < b {
                     let g = mesh.faces[fb as usize];
-                    let l = g.iter().copied().find(|&v| v != a && v != b).expect("face has a third vertex");
+                    let l = g
+                        .iter()
+                        .copied()
+                        .find(|&v| v != a && v != b)
+                        .expect("face has a third vertex");
                     edges.push([a, b]);
                     hinges.push(Hinge {
                         edge: [a, b],
@@ -306,8 +310,14 @@ impl Mesh {
 
     /// Check that every coordinate is finite.
     pub fn check_finite(&self) -> Result<()> {
-        if let Some(i) = self.positions.iter().position(|p| !p.iter().all(|c| c.is_finite())) {
-            return Err(Error::Mesh(format!("vertex {i} has a non-finite coordinate")));
+        if let Some(i) = self
+            .positions
+            .iter()
+            .position(|p| !p.iter().all(|c| c.is_finite()))
+        {
+            return Err(Error::Mesh(format!(
+                "vertex {i} has a non-finite coordinate"
+            )));
         }
         Ok(())
     }
@@ -403,13 +413,19 @@ mod tests {
         let mut m = octahedron();
         m.faces[0] = [0, 4, 2];
         let err = Topology::new(&m).unwrap_err().to_string();
-        assert!(err.contains("inconsistently oriented") || err.contains("not closed"), "{err}");
+        assert!(
+            err.contains("inconsistently oriented") || err.contains("not closed"),
+            "{err}"
+        );
         let mut m = octahedron();
         m.faces.pop();
         let err = Topology::new(&m).unwrap_err().to_string();
         assert!(err.contains("not closed"), "{err}");
         let mut m = octahedron();
         m.faces[0] = [0, 2, 9];
-        assert!(Topology::new(&m).unwrap_err().to_string().contains("vertex 9"));
+        assert!(Topology::new(&m)
+            .unwrap_err()
+            .to_string()
+            .contains("vertex 9"));
     }
 }

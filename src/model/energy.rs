@@ -59,7 +59,9 @@ impl Workspace {
     pub fn with_chunks(model: &Model, chunks: usize) -> Workspace {
         let chunks = chunks.max(1);
         Workspace {
-            bufs: (0..chunks.saturating_sub(1)).map(|_| vec![0.0; model.dim()]).collect(),
+            bufs: (0..chunks.saturating_sub(1))
+                .map(|_| vec![0.0; model.dim()])
+                .collect(),
         }
     }
 }
@@ -273,7 +275,11 @@ mod tests {
                 let fd = (model.energy(&xp).total() - model.energy(&xm).total()) / (2.0 * h);
                 worst = worst.max((fd - g[i]).abs());
             }
-            assert!(worst / gnorm <= 1e-6, "seed {seed}: max |fd - g| / |g| = {}", worst / gnorm);
+            assert!(
+                worst / gnorm <= 1e-6,
+                "seed {seed}: max |fd - g| / |g| = {}",
+                worst / gnorm
+            );
         }
     }
 
@@ -321,7 +327,11 @@ mod tests {
             let sum_l0sq: f64 = model.l0.iter().map(|l| l * l).sum();
             let expect = 0.5 * model.eps_ex * (1.0 - s) * (1.0 - s) * sum_l0sq;
             assert!(e.bend.abs() < 1e-12, "bend {}", e.bend);
-            assert!((e.stretch - expect).abs() <= 1e-12 * expect, "{} vs {expect}", e.stretch);
+            assert!(
+                (e.stretch - expect).abs() <= 1e-12 * expect,
+                "{} vs {expect}",
+                e.stretch
+            );
         }
     }
 
@@ -344,7 +354,10 @@ mod tests {
             let (c, s) = cs(phi);
             let (en, _) = hinge_kernel([xi, xj, xk, at(phi)], 1.0, 0.0, 1.0);
             assert!((en - (1.0 - c)).abs() < 1e-12 && s.is_finite());
-            assert!((en - (1.0 - phi.cos())).abs() < 1e-12, "periodic continuation at {phi}");
+            assert!(
+                (en - (1.0 - phi.cos())).abs() < 1e-12,
+                "periodic continuation at {phi}"
+            );
             if let Some(prev) = last {
                 // |dE/dphi| = |sin(phi - pi)| <= 0.021 here: no jump larger than that slope allows.
                 let d: f64 = en - prev;

@@ -99,7 +99,9 @@ impl SparseSym {
     #[inline]
     fn block_start(&self, u: u32, v: u32) -> (usize, usize) {
         let nb = &self.vnbr[self.vptr[v as usize] as usize..self.vptr[v as usize + 1] as usize];
-        let p = nb.binary_search(&u).expect("block outside the Hessian pattern");
+        let p = nb
+            .binary_search(&u)
+            .expect("block outside the Hessian pattern");
         let len = 3 * nb.len();
         (self.col_ptr[3 * v as usize] as usize + 3 * p, len)
     }
@@ -109,15 +111,15 @@ impl SparseSym {
     pub fn add_block(&mut self, u: u32, v: u32, m: [[f64; 3]; 3]) {
         let (s, len) = self.block_start(u, v);
         for (a, col) in (0..3).map(|a| (a, s + a * len)) {
-            for b in 0..3 {
-                self.values[col + b] += m[b][a];
+            for (b, row) in m.iter().enumerate() {
+                self.values[col + b] += row[a];
             }
         }
         if u != v {
             let (s, len) = self.block_start(v, u);
-            for (a, col) in (0..3).map(|a| (a, s + a * len)) {
-                for b in 0..3 {
-                    self.values[col + b] += m[a][b];
+            for (row, col) in m.iter().zip((0..3).map(|a| s + a * len)) {
+                for (b, v) in row.iter().enumerate() {
+                    self.values[col + b] += v;
                 }
             }
         }
@@ -127,7 +129,10 @@ impl SparseSym {
     pub fn add_diagonal(&mut self, s: f64) {
         for c in 0..self.n {
             let (lo, hi) = (self.col_ptr[c] as usize, self.col_ptr[c + 1] as usize);
-            let k = lo + self.row_idx[lo..hi].binary_search(&(c as u32)).expect("diagonal present");
+            let k = lo
+                + self.row_idx[lo..hi]
+                    .binary_search(&(c as u32))
+                    .expect("diagonal present");
             self.values[k] += s;
         }
     }
@@ -169,10 +174,19 @@ impl SparseSym {
 }
 
 /// Bending energy of one hinge, generic over the scalar (for automatic differentiation).
-fn hinge_energy_generic<D: DualNum<Primitive = f64>>(x: &[D; 12], cos0: f64, sin0: f64, rho: f64) -> D {
+fn hinge_energy_generic<D: DualNum<Primitive = f64>>(
+    x: &[D; 12],
+    cos0: f64,
+    sin0: f64,
+    rho: f64,
+) -> D {
     let p = |k: usize| [x[3 * k].clone(), x[3 * k + 1].clone(), x[3 * k + 2].clone()];
     let sub3 = |a: &[D; 3], b: &[D; 3]| {
-        [a[0].clone() - &b[0], a[1].clone() - &b[1], a[2].clone() - &b[2]]
+        [
+            a[0].clone() - &b[0],
+            a[1].clone() - &b[1],
+            a[2].clone() - &b[2],
+        ]
     };
     let cross3 = |a: &[D; 3], b: &[D; 3]| {
         [
@@ -181,7 +195,8 @@ fn hinge_energy_generic<D: DualNum<Primitive = f64>>(x: &[D; 12], cos0: f64, sin
             a[0].clone() * &b[1] - a[1].clone() * &b[0],
         ]
     };
-    let dot3 = |a: &[D; 3], b: &[D; 3]| a[0].clone() * &b[0] + a[1].clone() * &b[1] + a[2].clone() * &b[2];
+    let dot3 =
+        |a: &[D; 3], b: &[D; 3]| a[0].clone() * &b[0] + a[1].clone() * &b[1] + a[2].clone() * &b[2];
     let (xi, xj, xk, xl) = (p(0), p(1), p(2), p(3));
     let e = sub3(&xj, &xi);
     let na = cross3(&e, &sub3(&xk, &xi));
@@ -209,7 +224,13 @@ impl Model {
     pub fn assemble_hessian(&self, x: &[f64], kind: HessianKind, h: &mut SparseSym) {
         h.clear();
         for (e, edge) in self.edges.iter().enumerate() {
-            let k = edge_block(load(x, edge[0]), load(x, edge[1]), self.l0[e], self.eps[e], kind);
+            let k = edge_block(
+                load(x, edge[0]),
+                load(x, edge[1]),
+                self.l0[e],
+                self.eps[e],
+                kind,
+            );
             let neg = k.map(|r| r.map(|v| -v));
             h.add_block(edge[0], edge[0], k);
             h.add_block(edge[1], edge[1], k);
@@ -224,7 +245,9 @@ impl Model {
             for (r, &u) in q.iter().enumerate() {
                 for (c, &v) in q.iter().enumerate() {
                     if u < v || (u == v && r <= c) {
-                        let m = std::array::from_fn(|a| std::array::from_fn(|bb| b[3 * r + a][3 * c + bb]));
+                        let m = std::array::from_fn(|a| {
+                            std::array::from_fn(|bb| b[3 * r + a][3 * c + bb])
+                        });
                         if u == v && r == c {
                             h.add_block(u, v, m);
                         } else if u == v {
@@ -253,7 +276,7 @@ impl Model {
                 let xs = nalgebra::SVector::<f64, 12>::from(local);
                 let (_, _, hm) = hessian(
                     |v: nalgebra::SVector<Dual2SVec64<12>, 12>| {
-                        let arr: [Dual2SVec64<12>; 12] = std::array::from_fn(|k| v[k].clone());
+                        let arr: [Dual2SVec64<12>; 12] = std::array::from_fn(|k| v[k]);
                         hinge_energy_generic(&arr, cos0, sin0, rho)
                     },
                     &xs,
@@ -322,7 +345,15 @@ mod tests {
     #[test]
     fn exact_hessian_matches_gradient_differences() {
         let (m, t) = sphere_with_topology(1);
-        let model = Model::new(&m, &t, Material { gamma: 300.0, f: 0.2 }).unwrap();
+        let model = Model::new(
+            &m,
+            &t,
+            Material {
+                gamma: 300.0,
+                f: 0.2,
+            },
+        )
+        .unwrap();
         let x = perturbed(m.flat(), 0.08, 11);
         let mut h = model.hessian_pattern();
         model.assemble_hessian(&x, HessianKind::Exact, &mut h);
@@ -347,7 +378,11 @@ mod tests {
                 scale = scale.max(dense[j * n + i].abs());
             }
         }
-        assert!(worst / scale <= 1e-6, "relative Hessian error {}", worst / scale);
+        assert!(
+            worst / scale <= 1e-6,
+            "relative Hessian error {}",
+            worst / scale
+        );
         for i in 0..n {
             for j in 0..n {
                 assert!((dense[i * n + j] - dense[j * n + i]).abs() <= 1e-12 * scale);
@@ -358,7 +393,15 @@ mod tests {
     #[test]
     fn psd_hessian_has_no_negative_curvature() {
         let (m, t) = sphere_with_topology(1);
-        let model = Model::new(&m, &t, Material { gamma: 300.0, f: 0.2 }).unwrap();
+        let model = Model::new(
+            &m,
+            &t,
+            Material {
+                gamma: 300.0,
+                f: 0.2,
+            },
+        )
+        .unwrap();
         let x = perturbed(m.flat(), 0.15, 5);
         let mut h = model.hessian_pattern();
         model.assemble_hessian(&x, HessianKind::Psd, &mut h);
@@ -373,7 +416,15 @@ mod tests {
     #[test]
     fn matrix_vector_product_matches_dense() {
         let (m, t) = sphere_with_topology(1);
-        let model = Model::new(&m, &t, Material { gamma: 300.0, f: 0.2 }).unwrap();
+        let model = Model::new(
+            &m,
+            &t,
+            Material {
+                gamma: 300.0,
+                f: 0.2,
+            },
+        )
+        .unwrap();
         let x = perturbed(m.flat(), 0.05, 2);
         let mut h = model.hessian_pattern();
         model.assemble_hessian(&x, HessianKind::Exact, &mut h);

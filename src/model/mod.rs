@@ -38,10 +38,18 @@ impl Material {
     /// Check the ranges: gamma > 0 and finite, 0 < f <= 1.
     pub fn validate(&self) -> Result<()> {
         if !(self.gamma.is_finite() && self.gamma > 0.0) {
-            return Err(Error::param("gamma", self.gamma, "the FvK number must be finite and > 0"));
+            return Err(Error::param(
+                "gamma",
+                self.gamma,
+                "the FvK number must be finite and > 0",
+            ));
         }
         if !(self.f.is_finite() && self.f > 0.0 && self.f <= 1.0) {
-            return Err(Error::param("f", self.f, "the aperture softness must lie in (0, 1]"));
+            return Err(Error::param(
+                "f",
+                self.f,
+                "the aperture softness must lie in (0, 1]",
+            ));
         }
         Ok(())
     }
@@ -93,9 +101,25 @@ impl Model {
         let n_vertices = rest.n_vertices();
         let r0 = rest.mean_radius();
         let eps_ex = material.gamma / (r0 * r0);
-        let vreg = |v: u32| rest.vertex_region.get(v as usize).copied().unwrap_or_default();
-        let freg = |f: u32| rest.face_region.get(f as usize).copied().unwrap_or_default();
-        let soft = |r: Region| if r == Region::Aperture { material.f } else { 1.0 };
+        let vreg = |v: u32| {
+            rest.vertex_region
+                .get(v as usize)
+                .copied()
+                .unwrap_or_default()
+        };
+        let freg = |f: u32| {
+            rest.face_region
+                .get(f as usize)
+                .copied()
+                .unwrap_or_default()
+        };
+        let soft = |r: Region| {
+            if r == Region::Aperture {
+                material.f
+            } else {
+                1.0
+            }
+        };
 
         let edges = topo.edges.clone();
         let mut l0 = Vec::with_capacity(edges.len());
@@ -103,7 +127,10 @@ impl Model {
         for (ei, e) in edges.iter().enumerate() {
             let l = mesh::dist(rest.positions[e[0] as usize], rest.positions[e[1] as usize]);
             if !(l > 0.0) {
-                return Err(Error::Mesh(format!("edge {ei} ({}-{}) has zero rest length", e[0], e[1])));
+                return Err(Error::Mesh(format!(
+                    "edge {ei} ({}-{}) has zero rest length",
+                    e[0], e[1]
+                )));
             }
             l0.push(l);
             eps.push(eps_ex * 0.5 * (soft(vreg(e[0])) + soft(vreg(e[1]))));
@@ -115,7 +142,9 @@ impl Model {
             let q = [h.edge[0], h.edge[1], h.opposite[0], h.opposite[1]];
             let (c, s) = energy::hinge_cos_sin(x, q);
             if !(c.is_finite() && s.is_finite()) {
-                return Err(Error::Mesh(format!("hinge {hi} has a degenerate rest face")));
+                return Err(Error::Mesh(format!(
+                    "hinge {hi} has a degenerate rest face"
+                )));
             }
             hinges.push(q);
             theta0.push(s.atan2(c));
@@ -159,13 +188,23 @@ impl Model {
     /// sqrt(sum_i (eps_i l0_i)^2): the gradient norm of a uniform unit strain, the natural
     /// force scale of the shell.
     pub fn force_scale(&self) -> f64 {
-        self.eps.iter().zip(&self.l0).map(|(e, l)| (e * l) * (e * l)).sum::<f64>().sqrt()
+        self.eps
+            .iter()
+            .zip(&self.l0)
+            .map(|(e, l)| (e * l) * (e * l))
+            .sum::<f64>()
+            .sqrt()
     }
 
     /// Volume stiffness of the rest shell under uniform scaling, eps l0^2 / (9 V0^2) summed over
     /// edges: E ~ sigma/2 (dV)^2. A natural scale for volume penalties.
     pub fn volume_stiffness(&self) -> f64 {
-        self.eps.iter().zip(&self.l0).map(|(e, l)| e * l * l).sum::<f64>() / (9.0 * self.v0 * self.v0)
+        self.eps
+            .iter()
+            .zip(&self.l0)
+            .map(|(e, l)| e * l * l)
+            .sum::<f64>()
+            / (9.0 * self.v0 * self.v0)
     }
 
     /// Check that a flat coordinate vector fits this model.
@@ -178,7 +217,10 @@ impl Model {
             )));
         }
         if let Some(i) = x.iter().position(|c| !c.is_finite()) {
-            return Err(Error::Mismatch(format!("shape vertex {} has a non-finite coordinate", i / 3)));
+            return Err(Error::Mismatch(format!(
+                "shape vertex {} has a non-finite coordinate",
+                i / 3
+            )));
         }
         Ok(())
     }
@@ -217,7 +259,11 @@ pub(crate) mod testutil {
                 *mid.entry(key).or_insert_with(|| {
                     let p = pos[a as usize];
                     let q = pos[b as usize];
-                    let m = [(p[0] + q[0]) / 2.0, (p[1] + q[1]) / 2.0, (p[2] + q[2]) / 2.0];
+                    let m = [
+                        (p[0] + q[0]) / 2.0,
+                        (p[1] + q[1]) / 2.0,
+                        (p[2] + q[2]) / 2.0,
+                    ];
                     let r = (m[0] * m[0] + m[1] * m[1] + m[2] * m[2]).sqrt();
                     pos.push([m[0] / r, m[1] / r, m[2] / r]);
                     (pos.len() - 1) as u32
@@ -248,7 +294,9 @@ pub(crate) mod testutil {
             }
         };
         m.vertex_region = m.positions.iter().map(|&p| lune(p)).collect();
-        m.face_region = (0..m.faces.len()).map(|f| lune(m.face_centroid(f))).collect();
+        m.face_region = (0..m.faces.len())
+            .map(|f| lune(m.face_centroid(f)))
+            .collect();
         m
     }
 

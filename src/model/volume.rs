@@ -63,7 +63,15 @@ mod tests {
     #[test]
     fn volume_gradient_and_hessian_match_differences() {
         let (m, t) = sphere_with_topology(2);
-        let model = Model::new(&m, &t, Material { gamma: 100.0, f: 0.5 }).unwrap();
+        let model = Model::new(
+            &m,
+            &t,
+            Material {
+                gamma: 100.0,
+                f: 0.5,
+            },
+        )
+        .unwrap();
         let x = perturbed(m.flat(), 0.05, 3);
         let mut g = vec![0.0; x.len()];
         model.volume_grad(&x, &mut g);
@@ -79,7 +87,8 @@ mod tests {
             let mut xm = x.clone();
             xp[i] += h;
             xm[i] -= h;
-            worst_g = worst_g.max(((model.volume(&xp) - model.volume(&xm)) / (2.0 * h) - g[i]).abs());
+            worst_g =
+                worst_g.max(((model.volume(&xp) - model.volume(&xm)) / (2.0 * h) - g[i]).abs());
             let mut gp = vec![0.0; n];
             let mut gm = vec![0.0; n];
             model.volume_grad(&xp, &mut gp);
@@ -97,12 +106,23 @@ mod tests {
     #[test]
     fn rest_volume_below_sphere_by_polyhedral_deficit() {
         let (m, t) = sphere_with_topology(4);
-        let model = Model::new(&m, &t, Material { gamma: 100.0, f: 0.5 }).unwrap();
+        let model = Model::new(
+            &m,
+            &t,
+            Material {
+                gamma: 100.0,
+                f: 0.5,
+            },
+        )
+        .unwrap();
         let sphere = 4.0 / 3.0 * std::f64::consts::PI;
         let deficit = 1.0 - model.v0 / sphere;
         // Inscribed polyhedron: the deficit is positive and of order (a/R0)^2.
         let a2 = model.a * model.a;
-        assert!(deficit > 0.0 && deficit < a2, "deficit {deficit}, (a/R0)^2 {a2}");
+        assert!(
+            deficit > 0.0 && deficit < a2,
+            "deficit {deficit}, (a/R0)^2 {a2}"
+        );
         assert!((model.volume(m.flat()) - model.v0).abs() < 1e-15);
     }
 }

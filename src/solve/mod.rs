@@ -1,11 +1,11 @@
 //! Minimizers behind one interface, and the convergence report every solve returns.
 
 pub mod cg_descent;
-pub mod precond;
 pub mod constrained;
-pub mod newton;
 pub mod lbfgs;
+pub mod newton;
 pub mod penalty;
+pub mod precond;
 
 use serde::{Deserialize, Serialize};
 
@@ -119,7 +119,11 @@ pub enum VolumeSolver<'m> {
 
 impl<'m> VolumeSolver<'m> {
     /// Build the solver of `kind` with tolerances `tol`.
-    pub fn new(model: &'m crate::model::Model, kind: SolverKind, tol: Tolerances) -> crate::Result<Self> {
+    pub fn new(
+        model: &'m crate::model::Model,
+        kind: SolverKind,
+        tol: Tolerances,
+    ) -> crate::Result<Self> {
         let pen = |inner, augmented| penalty::PenaltyOptions {
             inner,
             augmented,
@@ -136,14 +140,24 @@ impl<'m> VolumeSolver<'m> {
                     ..Default::default()
                 },
             )?)),
-            SolverKind::CgPenalty => VolumeSolver::Penalty(model, pen(penalty::Inner::CgDescent, false)),
-            SolverKind::CgAugmented => VolumeSolver::Penalty(model, pen(penalty::Inner::CgDescent, true)),
-            SolverKind::LbfgsAugmented => VolumeSolver::Penalty(model, pen(penalty::Inner::Lbfgs, true)),
+            SolverKind::CgPenalty => {
+                VolumeSolver::Penalty(model, pen(penalty::Inner::CgDescent, false))
+            }
+            SolverKind::CgAugmented => {
+                VolumeSolver::Penalty(model, pen(penalty::Inner::CgDescent, true))
+            }
+            SolverKind::LbfgsAugmented => {
+                VolumeSolver::Penalty(model, pen(penalty::Inner::Lbfgs, true))
+            }
         })
     }
 
     /// Minimize E subject to V = v_target from (and overwriting) `x`.
-    pub fn solve(&mut self, x: &mut [f64], v_target: f64) -> crate::Result<constrained::ConstrainedReport> {
+    pub fn solve(
+        &mut self,
+        x: &mut [f64],
+        v_target: f64,
+    ) -> crate::Result<constrained::ConstrainedReport> {
         match self {
             VolumeSolver::Newton(n) => n.solve(x, v_target),
             VolumeSolver::Penalty(model, o) => Ok(penalty::solve(model, x, v_target, o)),

@@ -148,7 +148,8 @@ impl<'m> Newton<'m> {
     /// the largest diagonal entry for which the Cholesky factorization succeeds; falls back to
     /// the positive semidefinite Gauss-Newton matrix.
     fn refactor(&mut self, x: &[f64], mu: f64) -> Result<()> {
-        self.model.assemble_hessian(x, HessianKind::Preconditioner, &mut self.hess);
+        self.model
+            .assemble_hessian(x, HessianKind::Preconditioner, &mut self.hess);
         self.model.add_volume_hessian(x, -mu, &mut self.hess);
         let scale = self.hess.max_diagonal();
         let mut added = 0.0;
@@ -163,7 +164,8 @@ impl<'m> Newton<'m> {
             }
         }
         if !done {
-            self.model.assemble_hessian(x, HessianKind::Psd, &mut self.hess);
+            self.model
+                .assemble_hessian(x, HessianKind::Psd, &mut self.hess);
             let shift = 1e-8 * self.hess.max_diagonal();
             self.hess.add_diagonal(shift);
             self.chol.factorize(&self.hess)?;
@@ -246,7 +248,10 @@ impl<'m> Newton<'m> {
         for ((t, xi), vi) in b.xt.iter_mut().zip(x).zip(v) {
             *t = xi + h * vi;
         }
-        let ep = self.model.energy_grad(&b.xt, &mut b.gp, &mut self.ws).total();
+        let ep = self
+            .model
+            .energy_grad(&b.xt, &mut b.gp, &mut self.ws)
+            .total();
         self.model.volume_grad(&b.xt, &mut b.gvp);
         for (gp, gv) in b.gp.iter_mut().zip(&b.gvp) {
             *gp -= mu * gv;
@@ -254,7 +259,10 @@ impl<'m> Newton<'m> {
         for ((t, xi), vi) in b.xt.iter_mut().zip(x).zip(v) {
             *t = xi - h * vi;
         }
-        let em = self.model.energy_grad(&b.xt, &mut b.gm, &mut self.ws).total();
+        let em = self
+            .model
+            .energy_grad(&b.xt, &mut b.gm, &mut self.ws)
+            .total();
         self.model.volume_grad(&b.xt, &mut b.gvp);
         self.evaluations += 2;
         let out = match which {
@@ -421,7 +429,14 @@ impl<'m> Newton<'m> {
 
     /// Truncated projected PCG for the tangential step; result in `buf.dt`. `res` holds the
     /// right-hand side on entry. Returns (iterations, negative curvature met).
-    fn projected_cg(&mut self, x: &[f64], mu: f64, res: &mut [f64], kkt: f64, ok: &mut bool) -> (usize, bool) {
+    fn projected_cg(
+        &mut self,
+        x: &[f64],
+        mu: f64,
+        res: &mut [f64],
+        kkt: f64,
+        ok: &mut bool,
+    ) -> (usize, bool) {
         let o = self.options.clone();
         let eta = kkt.sqrt().clamp(1e-6, self.options.forcing);
         self.buf.dt.fill(0.0);
@@ -446,7 +461,8 @@ impl<'m> Newton<'m> {
                     negative = true;
                     if j == 0 {
                         // Follow the preconditioned steepest direction; the step cap bounds it.
-                        let scale = 1e3 * self.model.a / p.iter().fold(0.0f64, |a, b| a.max(b.abs()));
+                        let scale =
+                            1e3 * self.model.a / p.iter().fold(0.0f64, |a, b| a.max(b.abs()));
                         for (t, pi) in self.buf.dt.iter_mut().zip(&p) {
                             *t = scale * pi;
                         }
@@ -454,7 +470,13 @@ impl<'m> Newton<'m> {
                     break;
                 }
                 let alpha = rz / curv;
-                for ((t, pi), (r, hp)) in self.buf.dt.iter_mut().zip(&p).zip(res.iter_mut().zip(&self.buf.hp)) {
+                for ((t, pi), (r, hp)) in self
+                    .buf
+                    .dt
+                    .iter_mut()
+                    .zip(&p)
+                    .zip(res.iter_mut().zip(&self.buf.hp))
+                {
                     *t += alpha * pi;
                     *r -= alpha * hp;
                 }
@@ -503,9 +525,9 @@ pub fn energy_at(model: &Model, x: &[f64]) -> EnergyParts {
 mod tests {
     use super::*;
     use crate::aperture::{label, ApertureSpec, Psi};
+    use crate::mesh::Topology;
     use crate::model::testutil::sphere;
     use crate::model::Material;
-    use crate::mesh::Topology;
 
     #[test]
     fn newton_follows_a_short_pathway_to_tight_tolerance() {
@@ -519,7 +541,15 @@ mod tests {
         .unwrap();
         label(&mut m, geom.as_ref());
         let t = Topology::new(&m).unwrap();
-        let model = Model::new(&m, &t, Material { gamma: 1000.0, f: 0.05 }).unwrap();
+        let model = Model::new(
+            &m,
+            &t,
+            Material {
+                gamma: 1000.0,
+                f: 0.05,
+            },
+        )
+        .unwrap();
         let mut newton = Newton::new(&model, NewtonOptions::default()).unwrap();
         let mut x = m.flat().to_vec();
         for k in 1..=6 {

@@ -112,7 +112,10 @@ pub fn solve(model: &Model, x: &mut [f64], v_target: f64, o: &PenaltyOptions) ->
         for (gi, gv) in g.iter_mut().zip(&obj.gv) {
             *gi += (2.0 * obj.lambda * c - obj.mu) * gv;
         }
-        let gscale = g.iter().fold(0.0f64, |a, b| a.max(b.abs())).max(1e-9 * model.force_scale());
+        let gscale = g
+            .iter()
+            .fold(0.0f64, |a, b| a.max(b.abs()))
+            .max(1e-9 * model.force_scale());
         let _ = e;
         let opts = cg_descent::Options {
             max_iterations: o.max_iterations,
@@ -172,7 +175,13 @@ pub fn solve(model: &Model, x: &mut [f64], v_target: f64, o: &PenaltyOptions) ->
         energy,
         penalty: obj.lambda * c * c,
         converged,
-        stop: if converged { Stop::Converged } else if stop == Stop::Converged { Stop::Stalled } else { stop },
+        stop: if converged {
+            Stop::Converged
+        } else if stop == Stop::Converged {
+            Stop::Stalled
+        } else {
+            stop
+        },
         factorizations: 0,
         cg_iterations: 0,
     }

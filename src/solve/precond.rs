@@ -88,7 +88,15 @@ mod tests {
     #[test]
     fn cholesky_solves_the_shifted_psd_hessian() {
         let (m, t) = sphere_with_topology(2);
-        let model = Model::new(&m, &t, Material { gamma: 300.0, f: 0.1 }).unwrap();
+        let model = Model::new(
+            &m,
+            &t,
+            Material {
+                gamma: 300.0,
+                f: 0.1,
+            },
+        )
+        .unwrap();
         let x = perturbed(m.flat(), 0.02, 1);
         let mut h = model.hessian_pattern();
         model.assemble_hessian(&x, HessianKind::Psd, &mut h);
@@ -100,7 +108,11 @@ mod tests {
         chol.solve_in_place(&mut z);
         let mut az = vec![0.0; z.len()];
         h.mul_vec(&z, &mut az);
-        let err = az.iter().zip(&b).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+        let err = az
+            .iter()
+            .zip(&b)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
         assert!(err < 1e-8, "residual {err}");
     }
 }
