@@ -1,1 +1,42 @@
-//! Figures: styles, colour maps, plots and shaded meshes (to be written).
+//! Figures: colour maps, shaded meshes, line plots, cross-sections and the figure writer.
+//!
+//! Everything draws into a plotters [`DrawingArea`](plotters::prelude::DrawingArea) and is
+//! generic over the backend, so the same drawing code produces the SVG and the PNG of a figure
+//! (see [`figure::write_figure`]). The pieces:
+//!
+//! - [`font`]: the bundled font, registered once (plotters has no system fonts here).
+//! - [`colormap`]: viridis, a diverging map centred at zero, Okabe-Ito, region colours.
+//! - [`shade`]: painter's-algorithm projection of a triangle mesh with Lambert shading,
+//!   per-face or per-vertex colours, optional edges coloured uniformly or per edge.
+//! - [`plot`]: line/bar panels (solid, dashed, dotted series, marker lines, legend) and grids.
+//! - [`section`]: 2D cross-sections coloured by region with equal aspect ratio.
+//! - [`colorbar`]: a labelled colour bar for a colour map.
+//! - [`figure`]: write `<stem>.svg` and `<stem>.png` atomically; hash of the raster.
+//! - [`provenance`]: the `<stem>.json` sidecar (git revision, inputs, parameters).
+//! - [`mod@mesh_figure`]: the mesh-quality figure (coordination and edge-length histogram).
+//!
+//! Drawing errors from plotters are reported as [`Error::Numerical`] with a message naming
+//! what was being drawn (the error type has no rendering variant); file errors as
+//! [`Error::Io`].
+
+pub mod colorbar;
+pub mod colormap;
+pub mod figure;
+pub mod font;
+pub mod mesh_figure;
+pub mod plot;
+pub mod provenance;
+pub mod section;
+pub mod shade;
+
+pub use figure::{fnv1a64, render_rgb, render_svg, write_figure, Draw, FigureOutput};
+pub use font::ensure_font;
+pub use mesh_figure::{mesh_figure, MeshFigure};
+pub use provenance::Provenance;
+
+use crate::error::Error;
+
+/// Map a plotters drawing error to the crate error, naming what was being drawn.
+pub(crate) fn drawing_error<E: std::fmt::Display>(what: &str) -> impl FnOnce(E) -> Error + '_ {
+    move |e| Error::Numerical(format!("drawing {what}: {e}"))
+}
