@@ -57,6 +57,15 @@ enum Cmd {
     },
     /// Fold a grain along a volume pathway and write a run directory.
     Fold(FoldArgs),
+    /// Draw the mesh figure (triangulation with coordination, edge-length histogram) from a PLY.
+    FigureMesh {
+        /// Mesh file (PLY) written by `pollen mesh`.
+        #[arg(long)]
+        mesh: PathBuf,
+        /// Output stem: writes STEM.svg, STEM.png and the provenance sidecar STEM.json.
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Time energy+gradient and Hessian assembly on a mesh.
     Bench {
         #[arg(long, default_value_t = 592.4)]
@@ -155,6 +164,9 @@ fn run(cli: Cli) -> Result<()> {
             let topo = Topology::new(&mesh)?;
             let stats = mesh.stats(&topo);
             if let Some(p) = &out {
+                if let Some(dir) = p.parent().filter(|d| !d.as_os_str().is_empty()) {
+                    std::fs::create_dir_all(dir).with_context(|| format!("{}", dir.display()))?;
+                }
                 ply::write(p, &mesh, ply::PlyFormat::BinaryLittleEndian)?;
             }
             if json {
@@ -297,6 +309,18 @@ fn run(cli: Cli) -> Result<()> {
                 );
             }
             println!("{} ({:.1} s)", spec.out.display(), info.wall_seconds);
+        }
+        Cmd::FigureMesh { mesh, out } => {
+            let m = ply::read(&mesh)?;
+            let topo = Topology::new(&m).with_context(|| format!("{}", mesh.display()))?;
+            let fig = pollen::render::mesh_figure(&m, &topo, &out)?;
+            let stats = m.stats(&topo);
+            pollen::render::Provenance::new("mesh")
+                .input(&mesh)?
+                .parameters(serde_json::to_value(&stats)?)
+                .output(&fig)
+                .write(&out)?;
+            println!("{}", fig.svg_path.display());
         }
         Cmd::Bench { r2, repeats } => bench(r2, repeats)?,
     }
