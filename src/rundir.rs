@@ -73,6 +73,9 @@ pub struct Row {
     pub stop: String,
     pub on_pathway: bool,
     pub hysteresis: f64,
+    pub time_factor: f64,
+    pub time_solve: f64,
+    pub time_gradient: f64,
 }
 
 /// Axis-aligned bounding-box sizes (u_x, u_y, u_z) of a flat shape (SI: fixed axes).
@@ -118,6 +121,9 @@ pub fn rows(model: &Model, path: &Pathway, shapes: &[Vec<f64>]) -> Vec<Row> {
                 stop: format!("{:?}", r.stop).to_lowercase(),
                 on_pathway: s.on_pathway,
                 hysteresis: s.hysteresis,
+                time_factor: r.time_factor,
+                time_solve: r.time_solve,
+                time_gradient: r.time_gradient,
             }
         })
         .collect()

@@ -43,6 +43,14 @@ pub struct ConstrainedReport {
     pub factorizations: usize,
     /// Inner conjugate-gradient iterations (Newton-type methods).
     pub cg_iterations: usize,
+    /// Where the time went (seconds): factorizations, preconditioner solves, gradient
+    /// evaluations (including Hessian-vector products). Zero where not applicable.
+    #[serde(default)]
+    pub time_factor: f64,
+    #[serde(default)]
+    pub time_solve: f64,
+    #[serde(default)]
+    pub time_gradient: f64,
 }
 
 /// Residuals of a shape: (kkt, vol_err, mu, energy), computing gradients into the buffers.

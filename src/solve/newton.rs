@@ -19,7 +19,9 @@
 //!    the step.
 //!
 //! The factorization (about 0.8 s at paper resolution) is refreshed only when an inner solve
-//! needs more than `refactor_cg` iterations or the line search fails with a stale factor.
+//! spent more time in preconditioner applications than half a factorization costs (an amortized
+//! policy), needed more than `refactor_cg` iterations, or the line search failed with a stale
+//! factor.
 //! Converged when kkt <= kkt_tol and vol_err <= vol_tol (see [`super::constrained`]).
 
 use super::constrained::{dot, kkt_residual, ConstrainedReport};
@@ -47,8 +49,12 @@ pub struct NewtonOptions {
     /// (default 0.5).
     pub max_step: f64,
     /// Largest relative inner residual at which CG stops (forcing term: the inner solve is
-    /// stopped when |res|_M <= min(forcing, sqrt(kkt)) |res0|_M; default 0.5).
+    /// stopped when |res|_M <= min(forcing, sqrt(kkt)) |res0|_M; default 0.1).
     pub forcing: f64,
+    /// Factorize the exact Hessian (num-dual hinge blocks, ~0.5 s more per refresh at paper
+    /// resolution) instead of the cheap near-exact one. Measured at (R0/a)^2 = 200: no fewer CG
+    /// iterations, so off by default.
+    pub exact_preconditioner: bool,
 }
 
 impl Default for NewtonOptions {
@@ -60,7 +66,8 @@ impl Default for NewtonOptions {
             max_cg: 300,
             refactor_cg: 60,
             max_step: 0.5,
-            forcing: 0.5,
+            forcing: 0.1,
+            exact_preconditioner: false,
         }
     }
 }
@@ -81,6 +88,12 @@ pub struct Newton<'m> {
     buf: Buffers,
     /// Print one line per iteration to stderr (set by POLLEN_TRACE=1).
     trace: bool,
+    /// Time spent in factorizations, preconditioner solves and gradients (cumulative).
+    t_factor: f64,
+    t_solve: std::cell::Cell<f64>,
+    t_grad: f64,
+    solves: std::cell::Cell<usize>,
+    last_factor_seconds: f64,
 }
 
 struct Buffers {
@@ -98,6 +111,7 @@ struct Buffers {
     gp: Vec<f64>,
     gm: Vec<f64>,
     gvp: Vec<f64>,
+    rhs: Vec<f64>,
 }
 
 impl<'m> Newton<'m> {
@@ -119,6 +133,11 @@ impl<'m> Newton<'m> {
             evaluations: 0,
             rigid: vec![v(); 6],
             trace: std::env::var_os("POLLEN_TRACE").is_some(),
+            t_factor: 0.0,
+            t_solve: std::cell::Cell::new(0.0),
+            t_grad: 0.0,
+            solves: std::cell::Cell::new(0),
+            last_factor_seconds: 0.0,
             buf: Buffers {
                 g: v(),
                 gv: v(),
@@ -134,6 +153,7 @@ impl<'m> Newton<'m> {
                 gp: v(),
                 gm: v(),
                 gvp: v(),
+                rhs: v(),
             },
         })
     }
@@ -148,8 +168,20 @@ impl<'m> Newton<'m> {
     /// the largest diagonal entry for which the Cholesky factorization succeeds; falls back to
     /// the positive semidefinite Gauss-Newton matrix.
     fn refactor(&mut self, x: &[f64], mu: f64) -> Result<()> {
-        self.model
-            .assemble_hessian(x, HessianKind::Preconditioner, &mut self.hess);
+        let t = Instant::now();
+        let r = self.refactor_inner(x, mu);
+        self.last_factor_seconds = t.elapsed().as_secs_f64();
+        self.t_factor += self.last_factor_seconds;
+        r
+    }
+
+    fn refactor_inner(&mut self, x: &[f64], mu: f64) -> Result<()> {
+        let kind = if self.options.exact_preconditioner {
+            HessianKind::Exact
+        } else {
+            HessianKind::Preconditioner
+        };
+        self.model.assemble_hessian(x, kind, &mut self.hess);
         self.model.add_volume_hessian(x, -mu, &mut self.hess);
         let scale = self.hess.max_diagonal();
         let mut added = 0.0;
@@ -226,9 +258,13 @@ impl<'m> Newton<'m> {
 
     /// z = R P^-1 R v (in place).
     fn precondition(&self, v: &mut [f64]) {
+        let t = Instant::now();
         Self::remove_rigid(&self.rigid, v);
         self.chol.solve_in_place(v);
         Self::remove_rigid(&self.rigid, v);
+        self.t_solve
+            .set(self.t_solve.get() + t.elapsed().as_secs_f64());
+        self.solves.set(self.solves.get() + 1);
     }
 
     /// hp = H v for the Lagrangian E - mu V at x, by central differences of the gradient.
@@ -244,6 +280,7 @@ impl<'m> Newton<'m> {
             return true;
         }
         let h = 1e-5 * self.model.a / vmax;
+        let t = Instant::now();
         let b = &mut self.buf;
         for ((t, xi), vi) in b.xt.iter_mut().zip(x).zip(v) {
             *t = xi + h * vi;
@@ -265,6 +302,7 @@ impl<'m> Newton<'m> {
             .total();
         self.model.volume_grad(&b.xt, &mut b.gvp);
         self.evaluations += 2;
+        self.t_grad += t.elapsed().as_secs_f64();
         let out = match which {
             HvTarget::Hp => &mut b.hp,
             HvTarget::Z => &mut b.z,
@@ -282,8 +320,9 @@ impl<'m> Newton<'m> {
         let o = self.options.clone();
         self.evaluations = 0;
         let fact0 = self.factorizations;
+        let (tf0, ts0, tg0) = (self.t_factor, self.t_solve.get(), self.t_grad);
         let mut cg_total = 0usize;
-        let mut sigma = model.volume_stiffness();
+        let sigma = model.volume_stiffness();
         let mut it = 0usize;
         let mut fails = 0usize;
         let (stop, kkt, vol_err, mu, energy) = loop {
@@ -325,6 +364,7 @@ impl<'m> Newton<'m> {
             for ((b, r), hp) in res.iter_mut().zip(&self.buf.r).zip(&self.buf.hp) {
                 *b = -(r + hp);
             }
+            self.buf.rhs.copy_from_slice(&res);
             // Projected preconditioned CG.
             let (cg_iters, negative) = if ok {
                 self.projected_cg(x, mu, &mut res, kkt, &mut ok)
@@ -333,54 +373,68 @@ impl<'m> Newton<'m> {
             };
             self.buf.res = res;
             cg_total += cg_iters;
-            if cg_iters > o.refactor_cg {
+            // Refresh the factorization when the last inner solve cost more in preconditioner
+            // applications than half a factorization (amortized policy), or exceeded the cap.
+            let solve_cost = self.t_solve.get() / self.solves.get().max(1) as f64;
+            let amortized = self.last_factor_seconds > 0.0
+                && cg_iters as f64 * solve_cost > 0.5 * self.last_factor_seconds;
+            if cg_iters > o.refactor_cg || amortized {
                 self.stale = true;
             }
-            for (di, ti) in d.iter_mut().zip(&self.buf.dt) {
-                *di += ti;
-            }
-            // Cap the largest vertex displacement.
-            let dmax = d
-                .chunks(3)
-                .map(|p| (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt())
-                .fold(0.0, f64::max);
+            // Composite step: the normal step d_n (in `d`) is taken in full (it only restores the
+            // linearized volume and is small); the tangential step is capped so that no vertex
+            // moves more than max_step a, and the line search scales it alone.
             let cap = o.max_step * model.a;
-            if dmax > cap {
+            let vmax = |v: &[f64]| {
+                v.chunks(3)
+                    .map(|p| (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt())
+                    .fold(0.0, f64::max)
+            };
+            let dnmax = vmax(&d);
+            if dnmax > cap {
                 for di in d.iter_mut() {
-                    *di *= cap / dmax;
+                    *di *= cap / dnmax;
                 }
             }
-            // Merit E - mu c + sigma/2 c^2 and its directional derivative.
-            let gd = dot(&self.buf.g, &d);
-            let vd = dot(&self.buf.gv, &d);
-            if c.abs() > 0.0 && vd != 0.0 {
-                let need = (gd - mu * vd) / (-c * vd);
-                if need.is_finite() && need > 0.0 {
-                    sigma = sigma.max(2.0 * need);
+            let dtmax = vmax(&self.buf.dt);
+            let capped = dtmax > cap;
+            if capped {
+                for ti in self.buf.dt.iter_mut() {
+                    *ti *= cap / dtmax;
                 }
             }
-            let mut slope = gd + (sigma * c - mu) * vd;
-            if slope > 0.0 && negative {
-                for di in d.iter_mut() {
-                    *di = -*di;
+            // Slope of the quadratic model along d_t at x + d_n: -(b . d_t) with b the CG
+            // right-hand side; negative unless d_t is a negative-curvature direction of the
+            // wrong sign, which is then flipped.
+            let mut slope = -dot(&self.buf.rhs, &self.buf.dt);
+            if slope > 0.0 {
+                for ti in self.buf.dt.iter_mut() {
+                    *ti = -*ti;
                 }
                 slope = -slope;
             }
-            let phi0 = e.total() - mu * c + 0.5 * sigma * c * c;
-            let tiny = slope.abs() <= 1e-13 * phi0.abs().max(1e-300);
+            let merit = |e: f64, c: f64| e - mu * c + 0.5 * sigma * c * c;
+            for ((t, xi), di) in self.buf.xt.iter_mut().zip(x.iter()).zip(&d) {
+                *t = xi + di;
+            }
+            let mut base = std::mem::take(&mut self.buf.gp);
+            base.copy_from_slice(&self.buf.xt);
+            let eb = model.energy(&base).total();
+            self.evaluations += 1;
+            let phib = merit(eb, model.volume(&base) - v_target);
+            let tiny = slope.abs() <= 1e-13 * phib.abs().max(1e-300);
             let mut alpha = 1.0;
             let mut accepted = false;
-            if ok {
+            if ok && eb.is_finite() {
                 for _ in 0..30 {
-                    for ((t, xi), di) in self.buf.xt.iter_mut().zip(x.iter()).zip(&d) {
-                        *t = xi + alpha * di;
+                    for ((t, bi), ti) in self.buf.xt.iter_mut().zip(&base).zip(&self.buf.dt) {
+                        *t = bi + alpha * ti;
                     }
                     let et = model.energy(&self.buf.xt).total();
                     self.evaluations += 1;
                     if et.is_finite() {
-                        let ct = model.volume(&self.buf.xt) - v_target;
-                        let phit = et - mu * ct + 0.5 * sigma * ct * ct;
-                        if tiny || phit <= phi0 + 1e-4 * alpha * slope.min(0.0) {
+                        let phit = merit(et, model.volume(&self.buf.xt) - v_target);
+                        if tiny || phit <= phib + 1e-4 * alpha * slope {
                             accepted = true;
                             break;
                         }
@@ -390,12 +444,12 @@ impl<'m> Newton<'m> {
                     }
                 }
             }
+            self.buf.gp = base;
             self.buf.d = d;
             if self.trace {
                 eprintln!(
                     "  newton it {it}: kkt {kkt:.2e} vol {vol_err:.2e} cg {cg_iters} neg {negative} \
-                     alpha {alpha:.3} capped {} accepted {accepted}",
-                    dmax > cap
+                     alpha {alpha:.3} capped {capped} accepted {accepted}"
                 );
             }
             if accepted {
@@ -424,6 +478,9 @@ impl<'m> Newton<'m> {
             stop,
             factorizations: self.factorizations - fact0,
             cg_iterations: cg_total,
+            time_factor: self.t_factor - tf0,
+            time_solve: self.t_solve.get() - ts0,
+            time_gradient: self.t_grad - tg0,
         })
     }
 
@@ -458,14 +515,25 @@ impl<'m> Newton<'m> {
                 }
                 let curv = dot(&p, &self.buf.hp);
                 if curv <= 0.0 {
+                    // Negative curvature (Steihaug-Toint): go along p, in the descending sense,
+                    // to the step bound; the caller caps the step at max_step a and the line
+                    // search shortens it if the energy does not drop.
                     negative = true;
-                    if j == 0 {
-                        // Follow the preconditioned steepest direction; the step cap bounds it.
-                        let scale =
-                            1e3 * self.model.a / p.iter().fold(0.0f64, |a, b| a.max(b.abs()));
-                        for (t, pi) in self.buf.dt.iter_mut().zip(&p) {
-                            *t = scale * pi;
-                        }
+                    let vmax = |v: &[f64]| {
+                        v.chunks(3)
+                            .map(|q| (q[0] * q[0] + q[1] * q[1] + q[2] * q[2]).sqrt())
+                            .fold(0.0, f64::max)
+                    };
+                    let bound = o.max_step * self.model.a;
+                    let room = (bound - vmax(&self.buf.dt)).max(0.25 * bound);
+                    let sign = if dot(&self.buf.rhs, &p) >= 0.0 {
+                        1.0
+                    } else {
+                        -1.0
+                    };
+                    let tau = sign * room / vmax(&p);
+                    for (t, pi) in self.buf.dt.iter_mut().zip(&p) {
+                        *t += tau * pi;
                     }
                     break;
                 }

@@ -184,5 +184,8 @@ pub fn solve(model: &Model, x: &mut [f64], v_target: f64, o: &PenaltyOptions) ->
         },
         factorizations: 0,
         cg_iterations: 0,
+        time_factor: 0.0,
+        time_solve: 0.0,
+        time_gradient: 0.0,
     }
 }
