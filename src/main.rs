@@ -66,6 +66,17 @@ enum Cmd {
         #[arg(long)]
         out: PathBuf,
     },
+    /// Run a pipeline stage: every fold of a scene file, skipping up-to-date runs.
+    Run {
+        /// Scene file (pipeline/*.toml).
+        scene: PathBuf,
+        /// Quick mode: the scene's [quick] overrides (coarse mesh, coarse volume steps).
+        #[arg(long)]
+        quick: bool,
+        /// Data directory (default: data, or data/quick in quick mode).
+        #[arg(long)]
+        data: Option<PathBuf>,
+    },
     /// Time energy+gradient and Hessian assembly on a mesh.
     Bench {
         #[arg(long, default_value_t = 592.4)]
@@ -323,7 +334,83 @@ fn run(cli: Cli) -> Result<()> {
             println!("{}", fig.svg_path.display());
         }
         Cmd::Bench { r2, repeats } => bench(r2, repeats)?,
+        Cmd::Run { scene, quick, data } => run_scene(&scene, quick, data, cli.quiet)?,
     }
+    Ok(())
+}
+
+/// `pollen run`: fold every run of a scene whose stamp changed, then mark the stage done.
+fn run_scene(
+    path: &std::path::Path,
+    quick: bool,
+    data: Option<PathBuf>,
+    quiet: bool,
+) -> Result<()> {
+    use pollen::scene::{stamp, up_to_date, Scene};
+    let scene = Scene::read(path)?;
+    let data = data.unwrap_or_else(|| PathBuf::from(if quick { "data/quick" } else { "data" }));
+    let runs = scene.resolve(path, quick, &data)?;
+    let stage = data.join(&scene.name);
+    std::fs::create_dir_all(&stage).with_context(|| format!("{}", stage.display()))?;
+    let done = stage.join(".done");
+    let _ = std::fs::remove_file(&done);
+    let mut summary = Vec::new();
+    for (k, (name, spec)) in runs.iter().enumerate() {
+        let st = stamp(spec);
+        if up_to_date(&spec.out, &st) {
+            if !quiet {
+                eprintln!("[{}/{}] {name}: up to date", k + 1, runs.len());
+            }
+            summary.push(format!("{name} {st} cached"));
+            continue;
+        }
+        let bar = if quiet {
+            indicatif::ProgressBar::hidden()
+        } else {
+            let b = indicatif::ProgressBar::new(spec.pathway.dv.len() as u64);
+            b.set_style(
+                indicatif::ProgressStyle::with_template(
+                    "{prefix} [{bar:30}] {pos}/{len} {msg} ({elapsed}, eta {eta})",
+                )
+                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+                .progress_chars("=> "),
+            );
+            b.set_prefix(format!("[{}/{}] {name}", k + 1, runs.len()));
+            b
+        };
+        let info = study::fold(spec, |s, i, n| {
+            bar.set_length(n as u64);
+            bar.set_position(i as u64);
+            bar.set_message(format!("dv={} {:.2}s/step", s.dv, s.report.seconds));
+            if !s.report.converged {
+                bar.suspend(|| {
+                    eprintln!(
+                        "warning: {name} {} dv={} did not converge ({:?}, kkt {:.2e})",
+                        s.direction.name(),
+                        s.dv,
+                        s.report.stop,
+                        s.report.kkt
+                    )
+                });
+            }
+        })
+        .with_context(|| format!("scene {} run {name}", path.display()))?;
+        bar.finish_and_clear();
+        std::fs::write(spec.out.join("stamp"), format!("{st}\n"))?;
+        eprintln!(
+            "[{}/{}] {name}: {:.1} s{}",
+            k + 1,
+            runs.len(),
+            info.wall_seconds,
+            if info.all_converged {
+                String::new()
+            } else {
+                format!(", UNCONVERGED: {:?}", info.unconverged)
+            }
+        );
+        summary.push(format!("{name} {st} computed"));
+    }
+    std::fs::write(&done, summary.join("\n") + "\n")?;
     Ok(())
 }
 

@@ -1,1 +1,381 @@
-//! scene (to be written).
+//! Scene files (`pipeline/*.toml`): what a pipeline stage computes, and nothing more.
+//!
+//! A scene names a mesh and a list of folds (written out, or expanded from an (f, gamma) grid),
+//! each with exactly the volumes whose shapes its figures need. A `[quick]` table overrides the
+//! mesh size and volume step for `make quick` and CI. `pollen run SCENE` folds every run into
+//! `<data>/<scene>/<run>/` and skips a run whose stamp (a hash of the run's resolved spec, the
+//! mesh and the package version) is unchanged, so a second `make figures` does nothing and
+//! editing one scene recomputes that scene only.
+//!
+//! ```toml
+//! name = "fig2"
+//! [mesh]
+//! r2 = 592.4
+//! seed = 1
+//! [quick]
+//! r2 = 60.0
+//! dv = "0:0.35:0.05"
+//! [[run]]
+//! name = "g7000_f0.01"
+//! gamma = 7000
+//! f = 0.01
+//! dv = "0:0.35:0.01"
+//! save = [0.05, 0.16, 0.25, 0.35]
+//! ```
+
+use crate::aperture::{parse_fraction, ApertureSpec, Psi};
+use crate::error::{Error, Result};
+use crate::model::Material;
+use crate::pathway::{parse_volumes, round12, PathwayOptions};
+use crate::solve::{SolverKind, Tolerances};
+use crate::study::{FoldSpec, MeshInput};
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// A number or a string such as "1/3" or "inf".
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(untagged)]
+pub enum NumOrStr {
+    Num(f64),
+    Str(String),
+}
+
+impl NumOrStr {
+    fn fraction(&self) -> std::result::Result<f64, String> {
+        match self {
+            NumOrStr::Num(v) => Ok(*v),
+            NumOrStr::Str(s) => parse_fraction(s),
+        }
+    }
+    fn psi(&self) -> std::result::Result<Psi, String> {
+        match self {
+            NumOrStr::Num(v) => Ok(Psi(*v)),
+            NumOrStr::Str(s) => s.parse(),
+        }
+    }
+}
+
+/// The mesh of a scene.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SceneMesh {
+    /// (R0/a)^2 of the sphere.
+    pub r2: f64,
+    #[serde(default = "default_seed")]
+    pub seed: u64,
+}
+
+fn default_seed() -> u64 {
+    crate::study::MESH_SEED
+}
+
+/// Overrides for quick mode.
+#[derive(Clone, Debug, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct Quick {
+    pub r2: Option<f64>,
+    /// Volume list for every run (start:stop:step or a list).
+    pub dv: Option<String>,
+    /// Only these grid values (phase scenes).
+    pub f: Option<Vec<f64>>,
+    pub gamma: Option<Vec<f64>>,
+}
+
+/// One fold of a scene. Unset fields take the scene's `[defaults]`, then the built-in defaults
+/// (n = 3, area = 1/3, psi = inf, newton, kkt 1e-6, volume 1e-10).
+#[derive(Clone, Debug, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct RunSpec {
+    pub name: Option<String>,
+    pub n: Option<usize>,
+    pub area: Option<NumOrStr>,
+    pub psi: Option<NumOrStr>,
+    pub gamma: Option<f64>,
+    pub f: Option<f64>,
+    pub dv: Option<String>,
+    pub save: Option<Vec<f64>>,
+    /// Save the shape at the last volume (phase diagrams).
+    pub save_last: Option<bool>,
+    pub backward: Option<bool>,
+    pub jitter: Option<f64>,
+    pub seed: Option<u64>,
+    pub solver: Option<String>,
+    pub kkt_tol: Option<f64>,
+    pub vol_tol: Option<f64>,
+    /// Start from a shape file (relative to the data directory).
+    pub seed_shape: Option<PathBuf>,
+}
+
+/// An (f, gamma) grid: one run per pair, named `f<f>_g<gamma>`.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Grid {
+    pub f: Vec<f64>,
+    pub gamma: Vec<f64>,
+}
+
+/// A scene file.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scene {
+    pub name: String,
+    #[serde(default)]
+    pub description: String,
+    pub mesh: SceneMesh,
+    #[serde(default)]
+    pub quick: Quick,
+    #[serde(default)]
+    pub defaults: RunSpec,
+    #[serde(default)]
+    pub grid: Option<Grid>,
+    #[serde(default)]
+    pub run: Vec<RunSpec>,
+}
+
+impl Scene {
+    /// Read and validate a scene file.
+    pub fn read(path: &Path) -> Result<Scene> {
+        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        let scene: Scene = toml::from_str(&text).map_err(|e| Error::Scene {
+            path: path.into(),
+            reason: e.to_string().replace('\n', " "),
+        })?;
+        if scene.run.is_empty() && scene.grid.is_none() {
+            return Err(Error::Scene {
+                path: path.into(),
+                reason: "no [[run]] and no [grid]: nothing to compute".into(),
+            });
+        }
+        // Resolve once so that errors surface before anything runs.
+        scene.resolve(path, false, Path::new("data"))?;
+        scene.resolve(path, true, Path::new("data"))?;
+        Ok(scene)
+    }
+
+    /// The folds of this scene, fully resolved, with their output directories under `data`.
+    pub fn resolve(
+        &self,
+        path: &Path,
+        quick: bool,
+        data: &Path,
+    ) -> Result<Vec<(String, FoldSpec)>> {
+        let err = |reason: String| Error::Scene {
+            path: path.into(),
+            reason,
+        };
+        let mut runs: Vec<RunSpec> = self.run.clone();
+        if let Some(g) = &self.grid {
+            let fs = if quick {
+                self.quick.f.clone().unwrap_or(g.f.clone())
+            } else {
+                g.f.clone()
+            };
+            let gs = if quick {
+                self.quick.gamma.clone().unwrap_or(g.gamma.clone())
+            } else {
+                g.gamma.clone()
+            };
+            for &f in &fs {
+                for &gamma in &gs {
+                    runs.push(RunSpec {
+                        name: Some(format!("f{f}_g{gamma}")),
+                        f: Some(f),
+                        gamma: Some(gamma),
+                        ..Default::default()
+                    });
+                }
+            }
+        }
+        let r2 = if quick {
+            self.quick.r2.unwrap_or(self.mesh.r2)
+        } else {
+            self.mesh.r2
+        };
+        let d = &self.defaults;
+        let mut out = Vec::new();
+        let mut names = std::collections::BTreeSet::new();
+        for (i, r) in runs.iter().enumerate() {
+            let name = r
+                .name
+                .clone()
+                .or(d.name.clone())
+                .unwrap_or(format!("run{i}"));
+            if !names.insert(name.clone()) {
+                return Err(err(format!("two runs are named '{name}'")));
+            }
+            let pick = |a: &Option<f64>, b: &Option<f64>| a.or(*b);
+            let n = r.n.or(d.n).unwrap_or(3);
+            let area = r
+                .area
+                .clone()
+                .or(d.area.clone())
+                .unwrap_or(NumOrStr::Str("1/3".into()));
+            let area = area
+                .fraction()
+                .map_err(|e| err(format!("run '{name}': {e}")))?;
+            let psi = r
+                .psi
+                .clone()
+                .or(d.psi.clone())
+                .unwrap_or(NumOrStr::Str("inf".into()));
+            let psi = psi.psi().map_err(|e| err(format!("run '{name}': {e}")))?;
+            let gamma = pick(&r.gamma, &d.gamma)
+                .ok_or_else(|| err(format!("run '{name}' has no gamma")))?;
+            let f = pick(&r.f, &d.f).ok_or_else(|| err(format!("run '{name}' has no f")))?;
+            let dv_text = if quick { self.quick.dv.clone() } else { None }
+                .or(r.dv.clone())
+                .or(d.dv.clone())
+                .unwrap_or("0:0.35:0.01".into());
+            let dv = parse_volumes(&dv_text).map_err(|e| err(format!("run '{name}': {e}")))?;
+            let mut save: Vec<f64> = r.save.clone().or(d.save.clone()).unwrap_or_default();
+            if r.save_last.or(d.save_last).unwrap_or(false) {
+                if let Some(&last) = dv.last() {
+                    save.push(last);
+                }
+            }
+            // In quick mode keep only the saved volumes that the coarse sweep visits.
+            save.retain(|s| dv.iter().any(|v| (v - s).abs() < 1e-9));
+            let save: Vec<f64> = save.into_iter().map(round12).collect();
+            let solver: SolverKind = r
+                .solver
+                .clone()
+                .or(d.solver.clone())
+                .unwrap_or("newton".into())
+                .parse()
+                .map_err(|e: String| err(format!("run '{name}': {e}")))?;
+            let material = Material { gamma, f };
+            material
+                .validate()
+                .map_err(|e| err(format!("run '{name}': {e}")))?;
+            let apertures = if n == 0 {
+                ApertureSpec::None
+            } else {
+                ApertureSpec::Colpi { n, area, psi }
+            };
+            apertures
+                .build()
+                .map_err(|e| err(format!("run '{name}': {e}")))?;
+            let spec = FoldSpec {
+                apertures,
+                material,
+                mesh: MeshInput::Sphere {
+                    r2,
+                    seed: self.mesh.seed,
+                },
+                pathway: PathwayOptions {
+                    dv,
+                    backward: r.backward.or(d.backward).unwrap_or(false),
+                    jitter: pick(&r.jitter, &d.jitter).unwrap_or(0.0),
+                    seed: r.seed.or(d.seed).unwrap_or(1),
+                    solver,
+                    tolerances: Tolerances {
+                        kkt: pick(&r.kkt_tol, &d.kkt_tol).unwrap_or(1e-6),
+                        volume: pick(&r.vol_tol, &d.vol_tol).unwrap_or(1e-10),
+                    },
+                    save,
+                    ..Default::default()
+                },
+                seed_shape: r
+                    .seed_shape
+                    .clone()
+                    .or(d.seed_shape.clone())
+                    .map(|p| data.join(p)),
+                out: data.join(&self.name).join(&name),
+            };
+            out.push((name, spec));
+        }
+        Ok(out)
+    }
+}
+
+/// Stamp of a resolved fold: a hash of its spec and the package version (hex).
+pub fn stamp(spec: &FoldSpec) -> String {
+    let json = serde_json::to_string(spec).unwrap_or_default();
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in json.bytes().chain(env!("CARGO_PKG_VERSION").bytes()) {
+        h ^= b as u64;
+        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    format!("{h:016x}")
+}
+
+/// True if `dir` holds a complete run whose stamp equals `stamp`.
+pub fn up_to_date(dir: &Path, stamp: &str) -> bool {
+    std::fs::read_to_string(dir.join("stamp"))
+        .map(|s| s.trim() == stamp)
+        .unwrap_or(false)
+        && dir.join("run.json").exists()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn scenes_resolve_with_defaults_quick_mode_and_grid() {
+        let text = r#"
+name = "t"
+[mesh]
+r2 = 592.4
+[quick]
+r2 = 20.0
+dv = "0:0.35:0.05"
+[defaults]
+dv = "0:0.35:0.01"
+save = [0.16, 0.35]
+[grid]
+f = [0.01, 0.1]
+gamma = [1000.0]
+[[run]]
+name = "a"
+gamma = 7000
+f = 0.01
+psi = 1
+area = 0.25
+"#;
+        let scene: Scene = toml::from_str(text).unwrap();
+        let full = scene
+            .resolve(Path::new("t.toml"), false, Path::new("d"))
+            .unwrap();
+        assert_eq!(full.len(), 3);
+        let (name, a) = &full[0];
+        assert_eq!(name, "a");
+        assert_eq!(a.pathway.dv.len(), 36);
+        assert_eq!(a.pathway.save, vec![0.16, 0.35]);
+        assert_eq!(a.out, Path::new("d/t/a"));
+        let quick = scene
+            .resolve(Path::new("t.toml"), true, Path::new("d"))
+            .unwrap();
+        assert_eq!(quick[0].1.pathway.dv.len(), 8);
+        assert_eq!(
+            quick[0].1.pathway.save,
+            vec![0.35],
+            "0.16 is not on the coarse sweep"
+        );
+        assert!(matches!(quick[0].1.mesh, MeshInput::Sphere { r2, .. } if r2 == 20.0));
+        assert_eq!(full[1].0, "f0.01_g1000");
+        assert_ne!(stamp(&full[0].1), stamp(&quick[0].1));
+        assert_eq!(stamp(&full[0].1), stamp(&full[0].1));
+    }
+
+    #[test]
+    fn bad_scenes_are_named() {
+        let bad = |t: &str| {
+            let s: std::result::Result<Scene, _> = toml::from_str(t);
+            match s {
+                Err(e) => e.to_string(),
+                Ok(s) => s
+                    .resolve(Path::new("x.toml"), false, Path::new("d"))
+                    .unwrap_err()
+                    .to_string(),
+            }
+        };
+        assert!(bad("name='x'\n[mesh]\nr2=20\n[[run]]\nf=0.1\n").contains("no gamma"));
+        assert!(bad("name='x'\n[mesh]\nr2=20\n[[run]]\nf=2\ngamma=3\n").contains("f = 2"));
+        assert!(
+            bad("name='x'\n[mesh]\nr2=20\n[[run]]\nf=0.1\ngamma=3\nbogus=1\n").contains("bogus")
+        );
+        assert!(bad("name='x'\n[mesh]\nr2=20\n[[run]]\nname='a'\nf=0.1\ngamma=3\n[[run]]\nname='a'\nf=0.1\ngamma=3\n")
+            .contains("two runs"));
+    }
+}

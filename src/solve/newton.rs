@@ -444,6 +444,15 @@ impl<'m> Newton<'m> {
                     }
                 }
             }
+            // Restoration: if no tangential step was acceptable but the normal step alone
+            // restored the volume (the linearization of a large volume jump can make the
+            // tangential model poor), take the normal step and linearize again there.
+            let cb = model.volume(&base) - v_target;
+            if !accepted && ok && eb.is_finite() && cb.abs() < 0.5 * c.abs() {
+                self.buf.xt.copy_from_slice(&base);
+                accepted = true;
+                alpha = 0.0;
+            }
             self.buf.gp = base;
             self.buf.d = d;
             if self.trace {
