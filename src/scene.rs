@@ -87,6 +87,9 @@ pub struct Quick {
 #[serde(deny_unknown_fields)]
 pub struct RunSpec {
     pub name: Option<String>,
+    /// Mesh size of this run, overriding the scene's (convergence studies). In quick mode it is
+    /// scaled by quick.r2 / mesh.r2.
+    pub r2: Option<f64>,
     pub n: Option<usize>,
     pub area: Option<NumOrStr>,
     pub psi: Option<NumOrStr>,

@@ -448,7 +448,7 @@ impl<'m> Newton<'m> {
             // restored the volume (the linearization of a large volume jump can make the
             // tangential model poor), take the normal step and linearize again there.
             let cb = model.volume(&base) - v_target;
-            if !accepted && ok && eb.is_finite() && cb.abs() < 0.5 * c.abs() {
+            if !accepted && ok && eb.is_finite() && cb.abs() < 0.9 * c.abs() {
                 self.buf.xt.copy_from_slice(&base);
                 accepted = true;
                 alpha = 0.0;
