@@ -9,6 +9,7 @@
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 pub mod analysis;
+pub mod analyze;
 pub mod aperture;
 pub mod contact;
 pub mod error;

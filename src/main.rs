@@ -57,6 +57,11 @@ enum Cmd {
     },
     /// Fold a grain along a volume pathway and write a run directory.
     Fold(FoldArgs),
+    /// Recompute the shape descriptors and regimes of a run directory (no solving).
+    Analyze {
+        /// Run directory written by `pollen fold`.
+        dir: PathBuf,
+    },
     /// Draw the mesh figure (triangulation with coordination, edge-length histogram) from a PLY.
     FigureMesh {
         /// Mesh file (PLY) written by `pollen mesh`.
@@ -309,6 +314,11 @@ fn run(cli: Cli) -> Result<()> {
                 );
             }
             println!("{} ({:.1} s)", spec.out.display(), info.wall_seconds);
+        }
+        Cmd::Analyze { dir } => {
+            // `{e}`, not the error chain: the message already holds the cause, once.
+            let report = pollen::analyze::analyze_dir(&dir).map_err(|e| anyhow::anyhow!("{e}"))?;
+            println!("{}", report.summary());
         }
         Cmd::FigureMesh { mesh, out } => {
             let m = ply::read(&mesh)?;

@@ -1,17 +1,24 @@
 //! The run directory of a `fold` run, the file set other tools read (DESIGN.md):
-//! `run.json` (every parameter, provenance, mesh statistics, wall time, unconverged steps),
-//! `rest.ply`, `pathway.csv` (one row per solved volume) and `shapes/<direction>_<dv>.ply`.
+//! `run.json` (every parameter, provenance, mesh statistics, wall time, unconverged steps, the
+//! symmetry-breaking volume), `rest.ply` and its descriptors `rest.json`, `pathway.csv` (one row
+//! per solved volume, with shape descriptors), `shapes/<direction>_<dv>.ply` with their
+//! descriptors `shapes/<direction>_<dv>.json`, and `analysis.csv` (one row of flat descriptors
+//! per saved shape, the rest shape first). [`crate::analyze`] computes the descriptors and
+//! recomputes them for an existing directory.
 //!
 //! The directory is written under a temporary name and renamed when complete, so an interrupted
-//! run never leaves a directory that looks finished. Numbers are written with round-trip f64
-//! precision. No NaN reaches a file: a non-finite value is an error.
+//! run never leaves a directory that looks finished; single files are written to a temporary
+//! sibling and renamed ([`write_atomic`]). Numbers are written with round-trip f64 precision. No
+//! NaN reaches a file: a non-finite value is an error.
 
+use crate::analysis::{EdgeKind, Regime};
+use crate::analyze::{RunAnalysis, ShapeAnalysis};
 use crate::aperture::{ApertureSpec, LabelReport};
 use crate::error::{Error, Result};
 use crate::mesh::{ply, Mesh, MeshStats};
 use crate::model::{Material, Model};
-use crate::pathway::{dv_label, Pathway, PathwayOptions};
-use serde::{Deserialize, Serialize};
+use crate::pathway::{dv_label, Direction, Pathway, PathwayOptions};
+use serde::{Deserialize, Serialize, Serializer};
 use std::path::{Path, PathBuf};
 
 /// Git revision of the running binary (with "-dirty" if built from a modified tree).
@@ -47,9 +54,23 @@ pub struct RunInfo {
     /// Steps that did not converge, as "direction dv stop" strings (empty if all converged).
     pub unconverged: Vec<String>,
     pub all_converged: bool,
+    /// First Delta V/V0 of the forward sweep where the C_n measure leaves its noise floor
+    /// ([`crate::analysis::symmetry_breaking`] with the floor [`RunInfo::symmetry_floor`]);
+    /// null if the sweep stays C_n symmetric (or for a directory written before the analysis).
+    #[serde(default)]
+    pub symmetry_breaking_dv: Option<f64>,
+    /// The noise floor of the symmetry measures used for `symmetry_breaking_dv` and the regimes,
+    /// R0 units (see [`crate::analyze::noise_floor`]).
+    #[serde(default)]
+    pub symmetry_floor: Option<f64>,
 }
 
 /// One row of pathway.csv.
+///
+/// The columns up to `hysteresis` are the solver's; the descriptor columns after them
+/// (`regime` ... `min_gap_a`, see [`crate::analyze`]) are the shape analysis of the step. A
+/// descriptor column is empty where there is no value (a directory written before the analysis
+/// existed, or `min_gap_a` when no aperture has rim vertices in the equatorial band).
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Row {
     pub direction: String,
@@ -73,6 +94,89 @@ pub struct Row {
     pub stop: String,
     pub on_pathway: bool,
     pub hysteresis: f64,
+    /// Folding regime ([`crate::analysis::classify`]): closed, open or asymmetric.
+    #[serde(default, serialize_with = "empty_if_none")]
+    pub regime: Option<Regime>,
+    /// Total equatorial aperture length over its hydrated value R0 phi_ap (paper Fig. 5c).
+    #[serde(default, serialize_with = "empty_if_none")]
+    pub aperture_length: Option<f64>,
+    /// Smallest edge strain (l - l0)/l0, where it sits (aperture/exine/mixed) and whether its
+    /// rest midpoint is within [`crate::analysis::POLE_CAP_DEG`] of a pole.
+    #[serde(default, serialize_with = "empty_if_none")]
+    pub strain_min: Option<f64>,
+    #[serde(default, serialize_with = "empty_if_none")]
+    pub strain_min_kind: Option<EdgeKind>,
+    #[serde(default, serialize_with = "empty_if_none")]
+    pub strain_min_near_pole: Option<bool>,
+    /// Largest edge strain, where it sits, near a pole.
+    #[serde(default, serialize_with = "empty_if_none")]
+    pub strain_max: Option<f64>,
+    #[serde(default, serialize_with = "empty_if_none")]
+    pub strain_max_kind: Option<EdgeKind>,
+    #[serde(default, serialize_with = "empty_if_none")]
+    pub strain_max_near_pole: Option<bool>,
+    /// Extremes of the vertex mean curvature H R0.
+    #[serde(default, serialize_with = "empty_if_none")]
+    pub h_min: Option<f64>,
+    #[serde(default, serialize_with = "empty_if_none")]
+    pub h_max: Option<f64>,
+    /// C_n and mirror symmetry measures (R0 units, 0 = symmetric).
+    #[serde(default, serialize_with = "empty_if_none")]
+    pub cn: Option<f64>,
+    #[serde(default, serialize_with = "empty_if_none")]
+    pub mirror: Option<f64>,
+    /// Fraction of the interior exine area that is concave (the classifier's "exine deformed").
+    #[serde(default, serialize_with = "empty_if_none")]
+    pub exine_concave_fraction: Option<f64>,
+    /// Number of closed apertures.
+    #[serde(default, serialize_with = "empty_if_none")]
+    pub n_closed: Option<usize>,
+    /// Smallest rim-to-rim gap over the apertures, in mean edge lengths a.
+    #[serde(default, serialize_with = "empty_if_none")]
+    pub min_gap_a: Option<f64>,
+}
+
+/// CSV form of an optional value: the value, or an empty field.
+fn empty_if_none<T: Serialize, S: Serializer>(
+    v: &Option<T>,
+    s: S,
+) -> std::result::Result<S::Ok, S::Error> {
+    match v {
+        Some(x) => x.serialize(s),
+        None => s.serialize_str(""),
+    }
+}
+
+impl Row {
+    /// Set the descriptor columns from the analysis of this row's shape.
+    pub fn set_descriptors(&mut self, a: &ShapeAnalysis) {
+        let d = &a.descriptors;
+        self.regime = Some(a.classification.regime);
+        self.aperture_length = Some(d.section.aperture_length_scaled);
+        self.strain_min = Some(d.strain.min.strain);
+        self.strain_min_kind = Some(d.strain.min.kind);
+        self.strain_min_near_pole = Some(d.strain.min.near_pole);
+        self.strain_max = Some(d.strain.max.strain);
+        self.strain_max_kind = Some(d.strain.max.kind);
+        self.strain_max_near_pole = Some(d.strain.max.near_pole);
+        self.h_min = Some(d.curvature.min);
+        self.h_max = Some(d.curvature.max);
+        self.cn = Some(d.symmetry.cn);
+        self.mirror = Some(d.symmetry.mirror);
+        self.exine_concave_fraction = Some(d.curvature.exine_concave_fraction);
+        self.n_closed = Some(d.closure.n_closed);
+        self.min_gap_a = d
+            .closure
+            .apertures
+            .iter()
+            .filter_map(|c| c.min_gap_a)
+            .reduce(f64::min);
+    }
+
+    /// The row's direction and target volume match (within 1e-9, the pathway's save rule).
+    pub fn is(&self, direction: Direction, dv: f64) -> bool {
+        self.direction == direction.name() && (self.dv - dv).abs() < 1e-9
+    }
 }
 
 /// Axis-aligned bounding-box sizes (u_x, u_y, u_z) of a flat shape (SI: fixed axes).
@@ -88,7 +192,8 @@ pub fn bbox(x: &[f64]) -> [f64; 3] {
     [hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]]
 }
 
-/// Rows of pathway.csv for a computed pathway (`shapes[i]` = positions of step i).
+/// Rows of pathway.csv for a computed pathway (`shapes[i]` = positions of step i), without the
+/// descriptor columns (set them with [`Row::set_descriptors`]).
 pub fn rows(model: &Model, path: &Pathway, shapes: &[Vec<f64>]) -> Vec<Row> {
     path.steps
         .iter()
@@ -118,6 +223,21 @@ pub fn rows(model: &Model, path: &Pathway, shapes: &[Vec<f64>]) -> Vec<Row> {
                 stop: format!("{:?}", r.stop).to_lowercase(),
                 on_pathway: s.on_pathway,
                 hysteresis: s.hysteresis,
+                regime: None,
+                aperture_length: None,
+                strain_min: None,
+                strain_min_kind: None,
+                strain_min_near_pole: None,
+                strain_max: None,
+                strain_max_kind: None,
+                strain_max_near_pole: None,
+                h_min: None,
+                h_max: None,
+                cn: None,
+                mirror: None,
+                exine_concave_fraction: None,
+                n_closed: None,
+                min_gap_a: None,
             }
         })
         .collect()
@@ -127,10 +247,10 @@ fn io(path: &Path) -> impl Fn(std::io::Error) -> Error + '_ {
     move |e| Error::io(path, e)
 }
 
-/// Write a CSV of serializable rows, refusing non-finite numbers.
-pub fn write_csv<T: Serialize>(path: &Path, rows: &[T]) -> Result<()> {
-    let mut w =
-        csv::Writer::from_path(path).map_err(|e| Error::io(path, std::io::Error::other(e)))?;
+/// The bytes of a CSV of serializable rows (header from the field names), refusing non-finite
+/// numbers. `path` only names the file in errors.
+pub fn csv_bytes<T: Serialize>(path: &Path, rows: &[T]) -> Result<Vec<u8>> {
+    let mut w = csv::Writer::from_writer(Vec::new());
     for r in rows {
         let v = serde_json::to_value(r)
             .map_err(|e| Error::Numerical(format!("{}: {e}", path.display())))?;
@@ -143,7 +263,44 @@ pub fn write_csv<T: Serialize>(path: &Path, rows: &[T]) -> Result<()> {
         w.serialize(r)
             .map_err(|e| Error::io(path, std::io::Error::other(e)))?;
     }
-    w.flush().map_err(io(path))
+    w.into_inner()
+        .map_err(|e| Error::io(path, std::io::Error::other(e.to_string())))
+}
+
+/// Write a CSV of serializable rows atomically, refusing non-finite numbers.
+pub fn write_csv<T: Serialize>(path: &Path, rows: &[T]) -> Result<()> {
+    write_atomic(path, &csv_bytes(path, rows)?)
+}
+
+/// The bytes of a CSV with an explicit header and string records, refusing a field that reads
+/// as a non-finite number (`NaN`, `inf`) and records whose length differs from the header's.
+pub fn records_bytes(path: &Path, header: &[String], records: &[Vec<String>]) -> Result<Vec<u8>> {
+    let mut w = csv::Writer::from_writer(Vec::new());
+    let err = |e: csv::Error| Error::io(path, std::io::Error::other(e));
+    w.write_record(header).map_err(err)?;
+    for r in records {
+        if r.len() != header.len() {
+            return Err(Error::Mismatch(format!(
+                "{}: a record has {} fields, the header {}",
+                path.display(),
+                r.len(),
+                header.len()
+            )));
+        }
+        if let Some((k, v)) = header
+            .iter()
+            .zip(r)
+            .find(|(_, v)| v.parse::<f64>().is_ok_and(|x| !x.is_finite()))
+        {
+            return Err(Error::Numerical(format!(
+                "{}: refusing to write the non-finite value {v} in column {k}",
+                path.display()
+            )));
+        }
+        w.write_record(r).map_err(err)?;
+    }
+    w.into_inner()
+        .map_err(|e| Error::io(path, std::io::Error::other(e.to_string())))
 }
 
 /// serde_json turns NaN into null: detect that (and real nulls in numeric slots) before writing.
@@ -156,11 +313,187 @@ fn has_non_finite(v: &serde_json::Value) -> bool {
     }
 }
 
-/// Write a JSON file (pretty, full precision).
-pub fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<()> {
+/// The first null in `v` whose nearest object key is not in `nullable`, as a dotted path.
+/// serde_json writes NaN and infinities as null, so outside the optional fields a null is a
+/// non-finite number.
+pub fn unexpected_null(v: &serde_json::Value, nullable: &[&str]) -> Option<String> {
+    fn walk(v: &serde_json::Value, key: &str, at: &str, nullable: &[&str]) -> Option<String> {
+        match v {
+            serde_json::Value::Null if !nullable.contains(&key) => Some(at.to_string()),
+            serde_json::Value::Array(a) => a
+                .iter()
+                .enumerate()
+                .find_map(|(i, x)| walk(x, key, &format!("{at}[{i}]"), nullable)),
+            serde_json::Value::Object(o) => o.iter().find_map(|(k, x)| {
+                let p = if at.is_empty() {
+                    k.clone()
+                } else {
+                    format!("{at}.{k}")
+                };
+                walk(x, k, &p, nullable)
+            }),
+            _ => None,
+        }
+    }
+    walk(v, "", "", nullable)
+}
+
+/// The bytes of a JSON file (pretty, full precision, final newline).
+pub fn json_bytes<T: Serialize>(path: &Path, value: &T) -> Result<Vec<u8>> {
     let s = serde_json::to_string_pretty(value)
         .map_err(|e| Error::Numerical(format!("{}: {e}", path.display())))?;
-    std::fs::write(path, s + "\n").map_err(io(path))
+    Ok((s + "\n").into_bytes())
+}
+
+/// The bytes of a JSON file, refusing a null outside the fields named in `nullable` (a NaN or
+/// an infinity, see [`unexpected_null`]).
+pub fn json_bytes_finite<T: Serialize>(
+    path: &Path,
+    value: &T,
+    nullable: &[&str],
+) -> Result<Vec<u8>> {
+    let v = serde_json::to_value(value)
+        .map_err(|e| Error::Numerical(format!("{}: {e}", path.display())))?;
+    if let Some(at) = unexpected_null(&v, nullable) {
+        return Err(Error::Numerical(format!(
+            "{}: refusing to write a NaN or infinite value at {at}",
+            path.display()
+        )));
+    }
+    json_bytes(path, &v)
+}
+
+/// Write a JSON file atomically (pretty, full precision).
+pub fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<()> {
+    write_atomic(path, &json_bytes(path, value)?)
+}
+
+/// Set top-level keys of a JSON object to the given JSON texts, changing nothing else.
+///
+/// On a file in this crate's pretty form (`{`, one `  "key": value` line per top-level key,
+/// `}`), the line of an existing scalar key is rewritten and a missing key is appended, so every
+/// other byte is kept (rewriting a parsed file could move numbers by an ulp: serde_json's
+/// default float parser is not exactly round-trip). Other layouts are parsed and rewritten in
+/// the pretty form. Errors if the text is not a JSON object or a value is not valid JSON.
+pub fn patch_json_fields(
+    text: &str,
+    fields: &[(&str, String)],
+) -> std::result::Result<String, String> {
+    for (k, v) in fields {
+        serde_json::from_str::<serde_json::Value>(v).map_err(|e| format!("value of {k}: {e}"))?;
+    }
+    if let Some(s) = patch_pretty(text, fields) {
+        if serde_json::from_str::<serde_json::Value>(&s).is_ok() {
+            return Ok(s);
+        }
+    }
+    let mut v: serde_json::Value = serde_json::from_str(text).map_err(|e| e.to_string())?;
+    let o = v.as_object_mut().ok_or("not a JSON object")?;
+    for (k, val) in fields {
+        o.insert(
+            k.to_string(),
+            serde_json::from_str(val).map_err(|e| e.to_string())?,
+        );
+    }
+    serde_json::to_string_pretty(&v)
+        .map(|s| s + "\n")
+        .map_err(|e| e.to_string())
+}
+
+/// [`patch_json_fields`] on the pretty form; None if the text is not in it.
+fn patch_pretty(text: &str, fields: &[(&str, String)]) -> Option<String> {
+    let mut lines: Vec<String> = text.lines().map(String::from).collect();
+    if lines.first().map(String::as_str) != Some("{") {
+        return None;
+    }
+    for (k, v) in fields {
+        let prefix = format!("  \"{k}\": ");
+        if let Some(i) = lines.iter().position(|l| l.starts_with(&prefix)) {
+            let rest = lines[i][prefix.len()..].trim_end_matches(',');
+            if rest.starts_with('{') || rest.starts_with('[') {
+                return None;
+            }
+            let comma = if lines[i].ends_with(',') { "," } else { "" };
+            lines[i] = format!("{prefix}{v}{comma}");
+        } else {
+            let last = lines.iter().rposition(|l| !l.trim().is_empty())?;
+            if last == 0 || lines[last] != "}" {
+                return None;
+            }
+            let prev = last - 1;
+            if lines[prev] != "{" && !lines[prev].ends_with(',') {
+                lines[prev].push(',');
+            }
+            lines.insert(last, format!("{prefix}{v}"));
+        }
+    }
+    Some(lines.join("\n") + "\n")
+}
+
+/// The temporary sibling a file is written to before the rename.
+fn temp_sibling(path: &Path) -> PathBuf {
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().to_string())
+        .unwrap_or_default();
+    path.with_file_name(format!(".{name}.tmp-{}", std::process::id()))
+}
+
+/// Write `bytes` to a temporary sibling of `path`, flush it to disk and rename it over `path`:
+/// a reader (or a crash) sees the old file or the new one, never a part.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    let tmp = stage(path, bytes)?;
+    std::fs::rename(&tmp, path).map_err(|e| {
+        let _ = std::fs::remove_file(&tmp);
+        Error::io(path, e)
+    })
+}
+
+/// Write and sync the temporary sibling of `path`; returns its name.
+fn stage(path: &Path, bytes: &[u8]) -> Result<PathBuf> {
+    use std::io::Write;
+    let tmp = temp_sibling(path);
+    let result = std::fs::File::create(&tmp).and_then(|mut f| {
+        f.write_all(bytes)?;
+        f.sync_all()
+    });
+    if let Err(e) = result {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(Error::io(&tmp, e));
+    }
+    Ok(tmp)
+}
+
+/// Replace several files: every new content is first written to a temporary sibling, and only
+/// when all of them are on disk are they renamed over the originals. A failure before the
+/// renames leaves every original untouched (and removes the temporaries); each rename is atomic.
+pub fn write_all_atomic(files: &[(PathBuf, Vec<u8>)]) -> Result<()> {
+    let mut staged: Vec<(PathBuf, &Path)> = Vec::with_capacity(files.len());
+    for (path, bytes) in files {
+        match stage(path, bytes) {
+            Ok(tmp) => staged.push((tmp, path)),
+            Err(e) => {
+                for (tmp, _) in &staged {
+                    let _ = std::fs::remove_file(tmp);
+                }
+                return Err(e);
+            }
+        }
+    }
+    for (i, (tmp, path)) in staged.iter().enumerate() {
+        if let Err(e) = std::fs::rename(tmp, path) {
+            for (t, _) in &staged[i..] {
+                let _ = std::fs::remove_file(t);
+            }
+            return Err(Error::io(*path, e));
+        }
+    }
+    Ok(())
+}
+
+/// File name stem of a saved shape: `<direction>_<dv>`.
+pub fn shape_stem(direction: Direction, dv: f64) -> String {
+    format!("{}_{}", direction.name(), dv_label(dv))
 }
 
 /// Everything a run directory holds.
@@ -169,6 +502,29 @@ pub struct RunOutput<'a> {
     pub rest: &'a Mesh,
     pub model: &'a Model,
     pub path: &'a Pathway,
+    /// Descriptors of the rest shape and of every step ([`crate::analyze::analyze_pathway`]).
+    pub analysis: &'a RunAnalysis,
+}
+
+/// The analysis files of a run directory `dir` (paths inside `dir`, contents): `rest.json`,
+/// `shapes/<stem>.json` for every saved shape (`saved` = the analyses of the saved steps, in
+/// pathway order) and `analysis.csv`.
+pub fn analysis_files(
+    dir: &Path,
+    rest: &ShapeAnalysis,
+    saved: &[&ShapeAnalysis],
+) -> Result<Vec<(PathBuf, Vec<u8>)>> {
+    let mut files = Vec::with_capacity(saved.len() + 2);
+    let p = dir.join("rest.json");
+    files.push((p.clone(), rest.json_bytes(&p)?));
+    for a in saved {
+        let p = dir.join("shapes").join(format!("{}.json", a.shape));
+        files.push((p.clone(), a.json_bytes(&p)?));
+    }
+    let p = dir.join("analysis.csv");
+    let all: Vec<&ShapeAnalysis> = std::iter::once(rest).chain(saved.iter().copied()).collect();
+    files.push((p.clone(), crate::analyze::analysis_csv_bytes(&p, &all)?));
+    Ok(files)
 }
 
 /// Write the run directory `dir` atomically (temporary sibling, then rename).
@@ -193,21 +549,85 @@ pub fn write(dir: &Path, out: &RunOutput) -> Result<()> {
         out.rest,
         ply::PlyFormat::BinaryLittleEndian,
     )?;
-    let shapes = &out.path.all_shapes;
-    write_csv(&tmp.join("pathway.csv"), &rows(out.model, out.path, shapes))?;
+    let steps = &out.analysis.steps;
+    if steps.len() != out.path.steps.len() {
+        return Err(Error::Mismatch(format!(
+            "{} analysed shapes for {} pathway steps",
+            steps.len(),
+            out.path.steps.len()
+        )));
+    }
+    let mut rows = rows(out.model, out.path, &out.path.all_shapes);
+    for (r, a) in rows.iter_mut().zip(steps) {
+        r.set_descriptors(a);
+    }
+    write_csv(&tmp.join("pathway.csv"), &rows)?;
+    let mut saved = Vec::with_capacity(out.path.shapes.len());
     for (d, dv, x) in &out.path.shapes {
         let mut m = out.rest.clone();
         m.set_flat(x);
+        let stem = shape_stem(*d, *dv);
         ply::write(
-            &tmp.join("shapes")
-                .join(format!("{}_{}.ply", d.name(), dv_label(*dv))),
+            &tmp.join("shapes").join(format!("{stem}.ply")),
             &m,
             ply::PlyFormat::BinaryLittleEndian,
         )?;
+        let a = steps
+            .iter()
+            .find(|a| a.shape == stem)
+            .ok_or_else(|| Error::Mismatch(format!("saved shape {stem} is not a pathway step")))?;
+        saved.push(a);
+    }
+    for (p, bytes) in analysis_files(&tmp, &out.analysis.rest, &saved)? {
+        write_atomic(&p, &bytes)?;
     }
     write_json(&tmp.join("run.json"), out.info)?;
     if dir.exists() {
         std::fs::remove_dir_all(dir).map_err(io(dir))?;
     }
     std::fs::rename(&tmp, dir).map_err(io(dir))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn json_fields_are_patched_in_place() {
+        let text = "{\n  \"a\": 0.1,\n  \"b\": {\n    \"c\": null\n  },\n  \"d\": null\n}\n";
+        let fields = [
+            ("d", "0.30000000000000004".to_string()),
+            ("e", "null".to_string()),
+        ];
+        let out = patch_json_fields(text, &fields).unwrap();
+        assert_eq!(
+            out,
+            "{\n  \"a\": 0.1,\n  \"b\": {\n    \"c\": null\n  },\n  \"d\": 0.30000000000000004,\n  \"e\": null\n}\n"
+        );
+        // Unchanged values give the same text back.
+        assert_eq!(
+            patch_json_fields(&out, &[("a", "0.1".into())]).unwrap(),
+            out
+        );
+        // A nested value is not a line to patch: the file is rewritten instead.
+        let v: serde_json::Value =
+            serde_json::from_str(&patch_json_fields(&out, &[("b", "1".into())]).unwrap()).unwrap();
+        assert_eq!(v["b"], 1);
+        // Other layouts are rewritten; non-objects and bad values are refused.
+        let v: serde_json::Value =
+            serde_json::from_str(&patch_json_fields("{\"a\":1}", &fields).unwrap()).unwrap();
+        assert_eq!((v["a"].as_i64(), v["e"].is_null()), (Some(1), true));
+        assert!(patch_json_fields("[1]", &fields).is_err());
+        assert!(patch_json_fields(text, &[("a", "nan".into())]).is_err());
+    }
+
+    #[test]
+    fn nulls_outside_optional_fields_are_found() {
+        let v = serde_json::json!({"x": {"min_gap_a": null, "y": [1.0, null]}});
+        assert_eq!(
+            unexpected_null(&v, &["min_gap_a"]).as_deref(),
+            Some("x.y[1]")
+        );
+        assert_eq!(unexpected_null(&v, &["min_gap_a", "y"]), None);
+    }
 }

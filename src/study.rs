@@ -1,6 +1,8 @@
 //! The study's jobs as library functions of plain specs (the CLI and the scene runner both call
-//! these): build or read a rest mesh, label it, fold it, write the run directory.
+//! these): build or read a rest mesh, label it, fold it, analyse the shapes, write the run
+//! directory. (`pollen analyze` is [`crate::analyze::analyze_dir`].)
 
+use crate::analyze;
 use crate::aperture::{self, ApertureSpec, LabelReport};
 use crate::error::{Error, Result};
 use crate::mesh::{ply, sphere, Mesh, Topology};
@@ -88,6 +90,7 @@ pub fn fold(spec: &FoldSpec, mut progress: impl FnMut(&Step, usize, usize)) -> R
         None => rest.flat().to_vec(),
     };
     let path = pathway::run(&model, &x0, &spec.pathway, true, &mut progress)?;
+    let analysis = analyze::analyze_pathway(&rest, &topo, &spec.apertures, &path)?;
     let unconverged: Vec<String> = path
         .unconverged()
         .iter()
@@ -110,6 +113,8 @@ pub fn fold(spec: &FoldSpec, mut progress: impl FnMut(&Step, usize, usize)) -> R
         wall_seconds: start.elapsed().as_secs_f64(),
         all_converged: unconverged.is_empty(),
         unconverged,
+        symmetry_breaking_dv: analysis.symmetry_breaking_dv,
+        symmetry_floor: Some(analysis.noise_floor),
     };
     rundir::write(
         &spec.out,
@@ -118,6 +123,7 @@ pub fn fold(spec: &FoldSpec, mut progress: impl FnMut(&Step, usize, usize)) -> R
             rest: &rest,
             model: &model,
             path: &path,
+            analysis: &analysis,
         },
     )?;
     Ok(info)
