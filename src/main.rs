@@ -367,7 +367,7 @@ fn run_scene(
     let mut summary = Vec::new();
     for (k, (name, spec)) in runs.iter().enumerate() {
         let st = stamp(spec);
-        if up_to_date(&spec.out, &st) {
+        if up_to_date(spec, &st) {
             if !quiet {
                 eprintln!("[{}/{}] {name}: up to date", k + 1, runs.len());
             }

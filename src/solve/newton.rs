@@ -19,9 +19,8 @@
 //!    the step.
 //!
 //! The factorization (about 0.8 s at paper resolution) is refreshed only when an inner solve
-//! spent more time in preconditioner applications than half a factorization costs (an amortized
-//! policy), needed more than `refactor_cg` iterations, or the line search failed with a stale
-//! factor.
+//! needed more than `refactor_cg` iterations (about half the cost of a factorization in
+//! preconditioner solves) or the line search failed with a stale factor.
 //! Converged when kkt <= kkt_tol and vol_err <= vol_tol (see [`super::constrained`]).
 
 use super::constrained::{dot, kkt_residual, ConstrainedReport};
@@ -43,7 +42,7 @@ pub struct NewtonOptions {
     pub max_iterations: usize,
     /// CG iterations allowed per Newton iteration (default 300).
     pub max_cg: usize,
-    /// Refactorize the preconditioner when an inner solve took more CG iterations (default 60).
+    /// Refactorize the preconditioner when an inner solve took more CG iterations (default 20).
     pub refactor_cg: usize,
     /// Largest displacement of any vertex in one iteration, in units of the mean edge length a
     /// (default 0.5).
@@ -64,7 +63,7 @@ impl Default for NewtonOptions {
             vol_tol: 1e-10,
             max_iterations: 200,
             max_cg: 300,
-            refactor_cg: 60,
+            refactor_cg: 20,
             max_step: 0.5,
             forcing: 0.1,
             exact_preconditioner: false,
@@ -92,8 +91,6 @@ pub struct Newton<'m> {
     t_factor: f64,
     t_solve: std::cell::Cell<f64>,
     t_grad: f64,
-    solves: std::cell::Cell<usize>,
-    last_factor_seconds: f64,
 }
 
 struct Buffers {
@@ -136,8 +133,7 @@ impl<'m> Newton<'m> {
             t_factor: 0.0,
             t_solve: std::cell::Cell::new(0.0),
             t_grad: 0.0,
-            solves: std::cell::Cell::new(0),
-            last_factor_seconds: 0.0,
+
             buf: Buffers {
                 g: v(),
                 gv: v(),
@@ -170,8 +166,7 @@ impl<'m> Newton<'m> {
     fn refactor(&mut self, x: &[f64], mu: f64) -> Result<()> {
         let t = Instant::now();
         let r = self.refactor_inner(x, mu);
-        self.last_factor_seconds = t.elapsed().as_secs_f64();
-        self.t_factor += self.last_factor_seconds;
+        self.t_factor += t.elapsed().as_secs_f64();
         r
     }
 
@@ -264,7 +259,6 @@ impl<'m> Newton<'m> {
         Self::remove_rigid(&self.rigid, v);
         self.t_solve
             .set(self.t_solve.get() + t.elapsed().as_secs_f64());
-        self.solves.set(self.solves.get() + 1);
     }
 
     /// hp = H v for the Lagrangian E - mu V at x, by central differences of the gradient.
@@ -373,12 +367,11 @@ impl<'m> Newton<'m> {
             };
             self.buf.res = res;
             cg_total += cg_iters;
-            // Refresh the factorization when the last inner solve cost more in preconditioner
-            // applications than half a factorization (amortized policy), or exceeded the cap.
-            let solve_cost = self.t_solve.get() / self.solves.get().max(1) as f64;
-            let amortized = self.last_factor_seconds > 0.0
-                && cg_iters as f64 * solve_cost > 0.5 * self.last_factor_seconds;
-            if cg_iters > o.refactor_cg || amortized {
+            // Refresh the factorization when the last inner solve needed more CG iterations than
+            // `refactor_cg`. A count, not a measured time, so that results do not depend on the
+            // machine's load (determinism); the default approximates half the measured cost ratio
+            // of a factorization to a preconditioner solve at paper resolution (~0.8 s / ~20 ms).
+            if cg_iters > o.refactor_cg {
                 self.stale = true;
             }
             // Composite step: the normal step d_n (in `d`) is taken in full (it only restores the
