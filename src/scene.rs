@@ -302,12 +302,21 @@ pub fn stamp(spec: &FoldSpec) -> String {
     format!("{h:016x}")
 }
 
-/// True if `dir` holds a complete run whose stamp equals `stamp`.
-pub fn up_to_date(dir: &Path, stamp: &str) -> bool {
+/// True if `spec.out` holds a complete run whose stamp equals `stamp`, with every shape file the
+/// spec asks for (a checkout carries the small CSV/JSON results but not the shapes, which are
+/// then recomputed).
+pub fn up_to_date(spec: &FoldSpec, stamp: &str) -> bool {
+    let dir = &spec.out;
+    let shapes_present = spec.pathway.save.iter().all(|&dv| {
+        dir.join("shapes")
+            .join(format!("forward_{}.ply", crate::pathway::dv_label(dv)))
+            .exists()
+    });
     std::fs::read_to_string(dir.join("stamp"))
         .map(|s| s.trim() == stamp)
         .unwrap_or(false)
         && dir.join("run.json").exists()
+        && shapes_present
 }
 
 #[cfg(test)]
