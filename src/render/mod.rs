@@ -14,6 +14,11 @@
 //! - [`figure`]: write `<stem>.svg` and `<stem>.png` atomically; hash of the raster.
 //! - [`provenance`]: the `<stem>.json` sidecar (git revision, inputs, parameters).
 //! - [`mod@mesh_figure`]: the mesh-quality figure (coordination and edge-length histogram).
+//! - [`run_data`]: a `fold` run directory read back (pathway rows, saved shapes analysed).
+//! - [`insets`]: 3D shapes coloured by mean curvature in their bounding boxes, colour keys,
+//!   equatorial band sections.
+//! - [`pathway_figs`]: the paper's Fig. 2 (one pathway with shape insets) and Fig. 5 (three
+//!   pathways and the equatorial aperture length).
 //!
 //! Drawing errors from plotters are reported as [`Error::Numerical`] with a message naming
 //! what was being drawn (the error type has no rendering variant); file errors as
@@ -23,16 +28,23 @@ pub mod colorbar;
 pub mod colormap;
 pub mod figure;
 pub mod font;
+pub mod insets;
 pub mod mesh_figure;
+pub mod pathway_figs;
 pub mod plot;
 pub mod provenance;
+pub mod run_data;
 pub mod section;
 pub mod shade;
 
 pub use figure::{fnv1a64, render_rgb, render_svg, write_figure, Draw, FigureOutput};
 pub use font::ensure_font;
 pub use mesh_figure::{mesh_figure, MeshFigure};
+pub use pathway_figs::{
+    fig2, fig5, fig5_with, Fig2, Fig2Summary, Fig5, Fig5Options, Fig5Summary, FIG2_SIZE, FIG5_SIZE,
+};
 pub use provenance::Provenance;
+pub use run_data::RunData;
 
 use crate::error::Error;
 
