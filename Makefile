@@ -1,6 +1,10 @@
-# pollen: the study's pipeline. `make figures` regenerates every figure (paper resolution),
-# `make test` runs formatting, lints and all tests. Stages call the Rust binary; each target
-# depends on the binary and on the data it reads, so only what changed is recomputed.
+# pollen: the study's pipeline.
+#   make figures   every figure at the paper's resolution (the main job)
+#   make quick     the same figures on coarse meshes with coarse volume steps (figures/quick/)
+#   make test      rustfmt --check, clippy -D warnings, all tests (what CI runs)
+# Each stage is `pollen run pipeline/<scene>.toml`; a run whose stamp (scene spec + version) is
+# unchanged is skipped, so a second `make figures` recomputes nothing. `make -j2` runs
+# independent stages on both cores.
 
 CARGO ?= cargo
 BIN := target/release/pollen
@@ -8,28 +12,60 @@ SOURCES := $(shell find src -name '*.rs') Cargo.toml build.rs $(wildcard Cargo.l
 R2 ?= 592.4
 QUIET ?= --quiet
 
-.PHONY: figures test check bench clean-data paper
+ifeq ($(QUICK),1)
+MODE := --quick
+DATA := data/quick
+FIG := figures/quick
+MESH_R2 := 60
+else
+MODE :=
+DATA := data
+FIG := figures
+MESH_R2 := $(R2)
+endif
 
-figures: figures/mesh.png figures/fig2-data
+FIGURES := $(FIG)/mesh.png $(FIG)/fig2.png $(FIG)/fig5.png
+
+.PHONY: figures quick test check bench stages convergence area aperture-shape
+
+figures: $(FIGURES)
+
+quick:
+	$(MAKE) QUICK=1 figures
 
 $(BIN): $(SOURCES)
 	$(CARGO) build --release
 	@touch $@
 
-# Stage: mesh (paper resolution) and its figure.
-data/mesh/mesh-$(R2).ply: $(BIN)
-	$(BIN) mesh --r2 $(R2) --out $@ --json > data/mesh/mesh-$(R2).json
+# Stage: mesh and its figure.
+$(DATA)/mesh/mesh-$(MESH_R2).ply: $(BIN)
+	@mkdir -p $(DATA)/mesh
+	$(BIN) mesh --r2 $(MESH_R2) --out $@ --json > $(DATA)/mesh/mesh-$(MESH_R2).json
 
-figures/mesh.png: data/mesh/mesh-$(R2).ply $(BIN)
-	$(BIN) figure-mesh --mesh $< --out figures/mesh
+$(FIG)/mesh.png: $(DATA)/mesh/mesh-$(MESH_R2).ply
+	@mkdir -p $(FIG)
+	$(BIN) figure-mesh --mesh $< --out $(FIG)/mesh
 
-# Stage: tricolpate pathway of Fig. 2 (gamma = 7000, f = 0.01, n = 3, A_ap/A0 = 1/3).
-data/fig2/run.json: $(BIN)
-	$(BIN) $(QUIET) fold --n 3 --area 1/3 --psi inf --gamma 7000 --f 0.01 --dv 0:0.35:0.01 \
-		--r2 $(R2) --save 0.05,0.16,0.25,0.35 --out data/fig2
+# Stage: tricolpate pathways (Figs. 2 and 5).
+$(DATA)/tricolpate/.done: pipeline/tricolpate.toml $(BIN)
+	$(BIN) $(QUIET) run $< $(MODE) --data $(DATA)
 
-figures/fig2-data: data/fig2/run.json
-	@echo "Fig. 2 data: data/fig2/pathway.csv"
+$(FIG)/fig2.png: $(DATA)/tricolpate/.done
+	@mkdir -p $(FIG)
+	$(BIN) figure-fig2 --run $(DATA)/tricolpate/g7000_f0.01 --out $(FIG)/fig2
+
+$(FIG)/fig5.png: $(DATA)/tricolpate/.done
+	@mkdir -p $(FIG)
+	$(BIN) figure-fig5 --run $(DATA)/tricolpate/g10000_f0.01 --run $(DATA)/tricolpate/g1000_f0.01 \
+		--run $(DATA)/tricolpate/g7000_f0.1 --mark-dv 0.18 \
+		--mark-label "paper: the f = 0.01 pathways part near 0.18" --out $(FIG)/fig5
+
+# Data stages whose figures are still to come.
+convergence: $(DATA)/convergence/.done
+area: $(DATA)/area/.done
+aperture-shape: $(DATA)/aperture_shape/.done
+$(DATA)/%/.done: pipeline/%.toml $(BIN)
+	$(BIN) $(QUIET) run $< $(MODE) --data $(DATA)
 
 check:
 	$(CARGO) fmt --all -- --check

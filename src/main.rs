@@ -71,6 +71,26 @@ enum Cmd {
         #[arg(long)]
         out: PathBuf,
     },
+    /// Draw Fig. 2 (sizes, elongation, energy along a pathway, with shape insets) from a run.
+    FigureFig2 {
+        #[arg(long)]
+        run: PathBuf,
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Draw Fig. 5 (several pathways compared) from run directories.
+    FigureFig5 {
+        /// Run directories, in the paper's order (regular, open, asymmetric).
+        #[arg(long, required = true)]
+        run: Vec<PathBuf>,
+        /// Vertical marker at this Delta V/V0 (the paper marks 0.18).
+        #[arg(long)]
+        mark_dv: Option<f64>,
+        #[arg(long, default_value = "")]
+        mark_label: String,
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Run a pipeline stage: every fold of a scene file, skipping up-to-date runs.
     Run {
         /// Scene file (pipeline/*.toml).
@@ -341,6 +361,26 @@ fn run(cli: Cli) -> Result<()> {
                 .parameters(serde_json::to_value(&stats)?)
                 .output(&fig)
                 .write(&out)?;
+            println!("{}", fig.svg_path.display());
+        }
+        Cmd::FigureFig2 { run, out } => {
+            let fig = pollen::render::fig2(&run, &out)?;
+            println!("{}", fig.svg_path.display());
+        }
+        Cmd::FigureFig5 {
+            run,
+            mark_dv,
+            mark_label,
+            out,
+        } => {
+            let runs: Vec<(&str, &std::path::Path)> =
+                run.iter().map(|p| ("", p.as_path())).collect();
+            let opts = pollen::render::Fig5Options {
+                mark_dv,
+                mark_label,
+                inset_run: None,
+            };
+            let fig = pollen::render::fig5_with(&runs, &out, &opts)?;
             println!("{}", fig.svg_path.display());
         }
         Cmd::Bench { r2, repeats } => bench(r2, repeats)?,

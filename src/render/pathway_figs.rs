@@ -876,7 +876,15 @@ impl Fig5 {
             } else {
                 Vec::new()
             };
-            let aperture_length: Curve = if colpi {
+            // Prefer the per-step column of pathway.csv (written by `fold` for every solved
+            // volume); fall back to the saved shapes for older run directories.
+            let from_rows: Option<Curve> = rows
+                .iter()
+                .map(|r| r.aperture_length.map(|v| (r.dv, v, r.converged)))
+                .collect();
+            let aperture_length: Curve = if let (true, Some(c)) = (colpi, from_rows) {
+                c
+            } else if colpi {
                 shapes
                     .iter()
                     .map(|s| {
