@@ -71,7 +71,7 @@ pub struct RunInfo {
 /// (`regime` ... `min_gap_a`, see [`crate::analyze`]) are the shape analysis of the step. A
 /// descriptor column is empty where there is no value (a directory written before the analysis
 /// existed, or `min_gap_a` when no aperture has rim vertices in the equatorial band).
-#[derive(Clone, Debug, Serialize, Deserialize)]
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
 pub struct Row {
     pub direction: String,
     pub dv: f64,

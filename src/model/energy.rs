@@ -122,21 +122,23 @@ fn hinge_kernel(x: [[f64; 3]; 4], cos0: f64, sin0: f64, rho: f64) -> (f64, [[f64
     let b = sub(xl, xi);
     let na = cross(e, a);
     let nb = cross(b, e);
-    let na2 = dot(na, na);
-    let nb2 = dot(nb, nb);
-    let e2 = dot(e, e);
-    let le = e2.sqrt();
-    let inv = 1.0 / (na2 * nb2).sqrt();
+    // Three divisions and two square roots per hinge (the kernel's latency-bound part).
+    let r_na2 = 1.0 / dot(na, na);
+    let r_nb2 = 1.0 / dot(nb, nb);
+    let r_e2 = 1.0 / dot(e, e);
+    let inv = (r_na2 * r_nb2).sqrt();
+    let r_le = r_e2.sqrt();
+    let le = dot(e, e) * r_le;
     let c = dot(na, nb) * inv;
-    let s = dot(cross(na, nb), e) * inv / le;
+    let s = dot(cross(na, nb), e) * inv * r_le;
     // 1 - cos(theta - theta0) and its theta-derivative sin(theta - theta0).
     let (cd, sd) = (c * cos0 + s * sin0, s * cos0 - c * sin0);
     let energy = rho * one_minus_cos(cd, sd);
     let de = rho * sd;
-    let gk = scale(na, -de * le / na2);
-    let gl = scale(nb, -de * le / nb2);
-    let ta = dot(a, e) / e2;
-    let tb = dot(b, e) / e2;
+    let gk = scale(na, -de * le * r_na2);
+    let gl = scale(nb, -de * le * r_nb2);
+    let ta = dot(a, e) * r_e2;
+    let tb = dot(b, e) * r_e2;
     let gi = add(scale(gk, ta - 1.0), scale(gl, tb - 1.0));
     let gj = add(scale(gk, -ta), scale(gl, -tb));
     (energy, [gi, gj, gk, gl])

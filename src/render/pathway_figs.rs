@@ -1261,6 +1261,7 @@ pub(crate) mod tests {
                 stop: if converged { "converged" } else { "stalled" }.into(),
                 on_pathway: true,
                 hysteresis: 0.0,
+                ..Default::default()
             });
         }
         rundir::write_csv(&dir.join("pathway.csv"), &rows).expect("pathway.csv");
@@ -1293,6 +1294,8 @@ pub(crate) mod tests {
             wall_seconds: 1.0,
             all_converged: unconverged.is_empty(),
             unconverged,
+            symmetry_breaking_dv: None,
+            symmetry_floor: None,
         };
         rundir::write_json(&dir.join("run.json"), &info).expect("run.json");
         info
