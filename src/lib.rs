@@ -8,6 +8,7 @@
 // values, which `x <= 0.0` would let through.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
+pub mod accuracy;
 pub mod analysis;
 pub mod aperture;
 pub mod contact;

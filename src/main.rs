@@ -66,6 +66,8 @@ enum Cmd {
         #[arg(long)]
         out: PathBuf,
     },
+    /// Solver accuracy against run time (writes the CSVs), or with --figure its figure.
+    Accuracy(AccuracyArgs),
     /// Time energy+gradient and Hessian assembly on a mesh.
     Bench {
         #[arg(long, default_value_t = 592.4)]
@@ -133,6 +135,78 @@ struct FoldArgs {
     no_predictor: bool,
     #[arg(long)]
     out: PathBuf,
+}
+
+#[derive(clap::Args)]
+struct AccuracyArgs {
+    /// Draw figures/s-accuracy from the CSVs in --data instead of computing them.
+    #[arg(long)]
+    figure: bool,
+    /// Directory holding step.csv and pathway.csv (with --figure).
+    #[arg(long, default_value = "data/accuracy")]
+    data: PathBuf,
+    /// Output: the CSV directory (default data/accuracy), or with --figure the figure stem
+    /// (default figures/s-accuracy).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Mesh size (R0/a)^2 of the one-step study.
+    #[arg(long, default_value_t = 592.4)]
+    r2_step: f64,
+    /// Mesh size (R0/a)^2 of the pathway study.
+    #[arg(long, default_value_t = 200.0)]
+    r2_pathway: f64,
+    /// Solvers to compare (comma list).
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "newton,cg-penalty,cg-augmented,lbfgs-augmented"
+    )]
+    solvers: Vec<SolverKind>,
+    /// Skip the one-step study.
+    #[arg(long)]
+    skip_step: bool,
+    /// Skip the pathway study.
+    #[arg(long)]
+    skip_pathway: bool,
+    /// CG_DESCENT / L-BFGS iterations per penalty stage.
+    #[arg(long, default_value_t = 20_000)]
+    max_iterations: usize,
+    /// Wall-time budget of one pathway in seconds (exceeded: recorded as not converged).
+    #[arg(long, default_value_t = 120.0)]
+    pathway_seconds: f64,
+}
+
+fn accuracy(a: AccuracyArgs, quiet: bool) -> Result<()> {
+    use pollen::accuracy as acc;
+    if a.figure {
+        let out = a.out.unwrap_or_else(|| PathBuf::from("figures/s-accuracy"));
+        let fig = pollen::render::accuracy_fig::write_accuracy_figure(&a.data, &out)?;
+        println!("{}", fig.png_path.display());
+        return Ok(());
+    }
+    let caps = acc::Caps {
+        first_order_iterations: a.max_iterations,
+        pathway_seconds: a.pathway_seconds,
+        ..Default::default()
+    };
+    let o = acc::StudyOptions {
+        step: (!a.skip_step).then(|| acc::StepSpec {
+            caps,
+            ..acc::StepSpec::new(a.r2_step, &a.solvers)
+        }),
+        pathway: (!a.skip_pathway).then(|| acc::PathwaySpec {
+            caps,
+            ..acc::PathwaySpec::new(a.r2_pathway, &a.solvers)
+        }),
+    };
+    let out = a.out.unwrap_or_else(|| PathBuf::from("data/accuracy"));
+    let table = acc::run_study(&o, &out, |line| {
+        if !quiet {
+            eprintln!("{line}");
+        }
+    })?;
+    print!("{table}");
+    Ok(())
 }
 
 /// A list of target volumes as one clap value.
@@ -322,6 +396,7 @@ fn run(cli: Cli) -> Result<()> {
                 .write(&out)?;
             println!("{}", fig.svg_path.display());
         }
+        Cmd::Accuracy(a) => accuracy(a, cli.quiet)?,
         Cmd::Bench { r2, repeats } => bench(r2, repeats)?,
     }
     Ok(())

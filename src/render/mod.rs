@@ -13,12 +13,14 @@
 //! - [`colorbar`]: a labelled colour bar for a colour map.
 //! - [`figure`]: write `<stem>.svg` and `<stem>.png` atomically; hash of the raster.
 //! - [`provenance`]: the `<stem>.json` sidecar (git revision, inputs, parameters).
+//! - [`accuracy_fig`]: the solver accuracy-against-time figure (s-accuracy).
 //! - [`mod@mesh_figure`]: the mesh-quality figure (coordination and edge-length histogram).
 //!
 //! Drawing errors from plotters are reported as [`Error::Numerical`] with a message naming
 //! what was being drawn (the error type has no rendering variant); file errors as
 //! [`Error::Io`].
 
+pub mod accuracy_fig;
 pub mod colorbar;
 pub mod colormap;
 pub mod figure;

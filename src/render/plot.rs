@@ -46,6 +46,10 @@ pub enum TickFormat {
     Integer,
     /// A fixed number of decimals.
     Fixed(usize),
+    /// The axis holds log10 of the quantity: a tick at v is labelled 10^v in short scientific
+    /// notation ("1e-6" at whole decades, "3.2e-7" between), so log-scaled data can be drawn
+    /// on the linear axes.
+    Log10,
 }
 
 impl TickFormat {
@@ -55,6 +59,8 @@ impl TickFormat {
             TickFormat::Auto => format!("{v}"),
             TickFormat::Integer => format!("{}", v.round() as i64),
             TickFormat::Fixed(d) => format!("{v:.d$}"),
+            TickFormat::Log10 if (v - v.round()).abs() < 1e-9 => format!("1e{}", v.round()),
+            TickFormat::Log10 => format!("{:.1e}", 10f64.powf(v)),
         }
     }
 }
@@ -72,6 +78,9 @@ pub struct Series {
     pub width: u32,
     /// Also draw a dot at every point.
     pub markers: bool,
+    /// Per point: draw its marker hollow (a ring over the line) instead of filled; points
+    /// beyond the end of the list are filled. Only used with `markers`.
+    pub hollow: Vec<bool>,
 }
 
 impl Series {
@@ -84,6 +93,7 @@ impl Series {
             dash: Dash::Solid,
             width: 2,
             markers: false,
+            hollow: Vec::new(),
         }
     }
 
@@ -104,6 +114,13 @@ impl Series {
 
     pub fn markers(mut self, on: bool) -> Self {
         self.markers = on;
+        self
+    }
+
+    /// Per-point hollow markers (see [`Series::hollow`]); also turns markers on.
+    pub fn hollow(mut self, hollow: Vec<bool>) -> Self {
+        self.markers = true;
+        self.hollow = hollow;
         self
     }
 }
@@ -421,15 +438,39 @@ impl Panel {
             let color = s.color.unwrap_or_else(|| categorical(i));
             let style = color.stroke_width(s.width);
             let mut named = !s.name.is_empty();
-            for run in finite_runs(&s.points) {
+            let hollow = |k: &usize| s.hollow.get(*k).copied().unwrap_or(false);
+            for run in finite_run_indices(&s.points) {
                 let label = if named { Some(s.name.as_str()) } else { None };
+                let r = s.width + 2;
                 if s.markers {
-                    let r = s.width + 2;
                     chart
-                        .draw_series(run.iter().map(|&p| Circle::new(p, r, color.filled())))
+                        .draw_series(
+                            run.iter()
+                                .filter(|k| !hollow(k))
+                                .map(|&k| Circle::new(s.points[k], r, color.filled())),
+                        )
                         .map_err(drawing_error("series markers"))?;
                 }
-                draw_run(&mut chart, run, style, s.dash, label, "series")?;
+                let pts: Vec<(f64, f64)> = run.iter().map(|&k| s.points[k]).collect();
+                draw_run(&mut chart, pts, style, s.dash, label, "series")?;
+                if s.markers && run.iter().any(hollow) {
+                    // Rings drawn over the line, on a white disc so the line does not cross them.
+                    let rings: Vec<(f64, f64)> = run
+                        .iter()
+                        .filter(|k| hollow(k))
+                        .map(|&k| s.points[k])
+                        .collect();
+                    chart
+                        .draw_series(rings.iter().map(|&p| Circle::new(p, r + 1, WHITE.filled())))
+                        .map_err(drawing_error("hollow markers"))?;
+                    chart
+                        .draw_series(
+                            rings
+                                .iter()
+                                .map(|&p| Circle::new(p, r + 1, color.stroke_width(2))),
+                        )
+                        .map_err(drawing_error("hollow markers"))?;
+                }
                 labelled |= named;
                 named = false;
             }
@@ -614,13 +655,13 @@ fn draw_run<'a, DB: DrawingBackend + 'a>(
     Ok(())
 }
 
-/// Maximal runs of consecutive finite points.
-fn finite_runs(points: &[(f64, f64)]) -> Vec<Vec<(f64, f64)>> {
+/// Indices of the maximal runs of consecutive finite points.
+fn finite_run_indices(points: &[(f64, f64)]) -> Vec<Vec<usize>> {
     let mut runs = Vec::new();
     let mut run = Vec::new();
-    for &p in points {
+    for (k, p) in points.iter().enumerate() {
         if p.0.is_finite() && p.1.is_finite() {
-            run.push(p);
+            run.push(k);
         } else if !run.is_empty() {
             runs.push(std::mem::take(&mut run));
         }
@@ -750,8 +791,8 @@ mod tests {
         assert!(Panel::new("x", "y").x_range(1.0, 1.0).ranges().is_err());
         assert!(Bars::histogram(&[], 1.0, 0.0, 3).is_err());
         assert_eq!(
-            finite_runs(&[(0.0, 1.0), (f64::NAN, 0.0), (1.0, 1.0), (2.0, 2.0)]).len(),
-            2
+            finite_run_indices(&[(0.0, 1.0), (f64::NAN, 0.0), (1.0, 1.0), (2.0, 2.0)]),
+            vec![vec![0], vec![2, 3]]
         );
         assert_eq!(letter_for(0), "a");
         assert_eq!(letter_for(27), "ab");
