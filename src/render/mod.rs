@@ -13,6 +13,7 @@
 //! - [`colorbar`]: a labelled colour bar for a colour map.
 //! - [`figure`]: write `<stem>.svg` and `<stem>.png` atomically; hash of the raster.
 //! - [`provenance`]: the `<stem>.json` sidecar (git revision, inputs, parameters).
+//! - [`accuracy_fig`]: the solver accuracy-against-time figure (s-accuracy).
 //! - [`mod@mesh_figure`]: the mesh-quality figure (coordination and edge-length histogram).
 //! - [`run_data`]: a `fold` run directory read back (pathway rows, saved shapes analysed).
 //! - [`insets`]: 3D shapes coloured by mean curvature in their bounding boxes, colour keys,
@@ -24,6 +25,7 @@
 //! what was being drawn (the error type has no rendering variant); file errors as
 //! [`Error::Io`].
 
+pub mod accuracy_fig;
 pub mod colorbar;
 pub mod colormap;
 pub mod figure;
