@@ -1,1 +1,0 @@
-//! contact (to be written).
