@@ -255,7 +255,11 @@ fn parse_volume_list(s: &str) -> std::result::Result<VolumeList, String> {
 
 fn main() {
     let cli = Cli::parse();
-    if let Err(e) = run(cli) {
+    // Run the command on a rayon worker thread: parallel kernels called from inside the pool
+    // (`rayon::join` on a worker) start in microseconds, while calls from outside it are
+    // injected and wait on a sleeping worker, which measured 0.45-0.76 ms instead of 0.40 ms per
+    // energy+gradient evaluation at (R0/a)^2 = 592.4 on this 2-core machine.
+    if let Err(e) = rayon::scope(|_| run(cli)) {
         eprintln!("error: {e:#}");
         std::process::exit(1);
     }
