@@ -255,6 +255,8 @@ fn parse_volume_list(s: &str) -> std::result::Result<VolumeList, String> {
 
 fn main() {
     let cli = Cli::parse();
+    // faer's sequential kernels beat its rayon ones for our Hessian (see solve::precond).
+    faer::set_global_parallelism(faer::Par::Seq);
     // Run the command on a rayon worker thread: parallel kernels called from inside the pool
     // (`rayon::join` on a worker) start in microseconds, while calls from outside it are
     // injected and wait on a sleeping worker, which measured 0.45-0.76 ms instead of 0.40 ms per

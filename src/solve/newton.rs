@@ -24,7 +24,7 @@
 //! Converged when kkt <= kkt_tol and vol_err <= vol_tol (see [`super::constrained`]).
 
 use super::constrained::{dot, kkt_residual, ConstrainedReport};
-use super::precond::Cholesky;
+use super::precond::{Cholesky, Precision};
 use super::Stop;
 use crate::error::Result;
 use crate::model::{EnergyParts, HessianKind, Model, SparseSym, Workspace};
@@ -48,12 +48,15 @@ pub struct NewtonOptions {
     /// (default 0.5).
     pub max_step: f64,
     /// Largest relative inner residual at which CG stops (forcing term: the inner solve is
-    /// stopped when |res|_M <= min(forcing, sqrt(kkt)) |res0|_M; default 0.1).
+    /// stopped when |res|_M <= clamp(sqrt(max(kkt, vol_err)), 1e-6, forcing) |res0|_M;
+    /// default 0.1).
     pub forcing: f64,
     /// Factorize the exact Hessian (num-dual hinge blocks, ~0.5 s more per refresh at paper
     /// resolution) instead of the cheap near-exact one. Measured at (R0/a)^2 = 200: no fewer CG
     /// iterations, so off by default.
     pub exact_preconditioner: bool,
+    /// Precision of the stored Cholesky factor (default single: see [`super::precond`]).
+    pub precond_precision: Precision,
 }
 
 impl Default for NewtonOptions {
@@ -67,6 +70,7 @@ impl Default for NewtonOptions {
             max_step: 0.5,
             forcing: 0.1,
             exact_preconditioner: false,
+            precond_precision: Precision::Single,
         }
     }
 }
@@ -115,7 +119,7 @@ impl<'m> Newton<'m> {
     /// A solver for `model` (does the symbolic analysis of the Hessian pattern).
     pub fn new(model: &'m Model, options: NewtonOptions) -> Result<Newton<'m>> {
         let hess = model.hessian_pattern();
-        let chol = Cholesky::new(&hess)?;
+        let chol = Cholesky::new(&hess, options.precond_precision)?;
         let n = model.dim();
         let v = || vec![0.0; n];
         Ok(Newton {
@@ -361,7 +365,9 @@ impl<'m> Newton<'m> {
             self.buf.rhs.copy_from_slice(&res);
             // Projected preconditioned CG.
             let (cg_iters, negative) = if ok {
-                self.projected_cg(x, mu, &mut res, kkt, &mut ok)
+                // Forcing from the whole first-order residual (stationarity and feasibility):
+                // far from the constraint an accurate tangential step is wasted work.
+                self.projected_cg(x, mu, &mut res, kkt.max(vol_err), &mut ok)
             } else {
                 (0, false)
             };
