@@ -34,7 +34,9 @@ impl Direction {
 /// What a pathway computes.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct PathwayOptions {
-    /// Target Delta V/V0 values of the forward sweep, increasing.
+    /// Target Delta V/V0 values of the first sweep: increasing (a forward, drying sweep) or
+    /// decreasing (a backward sweep started from a dried shape, as the phase diagrams' branch
+    /// search does near its target volume).
     pub dv: Vec<f64>,
     /// Also sweep back from the last forward shape.
     pub backward: bool,
@@ -128,15 +130,26 @@ impl Pathway {
 
 /// Validate a list of target volumes: finite, in [0, 1), increasing.
 pub fn check_volumes(dv: &[f64]) -> Result<()> {
+    check_monotone(dv, true)
+}
+
+/// Validate a list of target volumes: finite, in [0, 1), strictly increasing (`increasing`) or
+/// strictly decreasing.
+fn check_monotone(dv: &[f64], increasing: bool) -> Result<()> {
     if dv.is_empty() {
         return Err(Error::param("dv", "[]", "no target volumes"));
     }
     for w in dv.windows(2) {
-        if !(w[1] > w[0]) {
+        let ok = if increasing { w[1] > w[0] } else { w[1] < w[0] };
+        if !ok {
             return Err(Error::param(
                 "dv",
                 format!("{:?}", dv),
-                "target volumes must increase",
+                if increasing {
+                    "target volumes must increase"
+                } else {
+                    "target volumes must all increase or all decrease"
+                },
             ));
         }
     }
@@ -197,7 +210,21 @@ pub fn run(
     keep_all: bool,
     mut progress: impl FnMut(&Step, usize, usize),
 ) -> Result<Pathway> {
-    check_volumes(&o.dv)?;
+    // A decreasing list is a backward sweep from `x0` (one volume is a forward "sweep").
+    let first = if o.dv.len() > 1 && o.dv[1] < o.dv[0] {
+        check_monotone(&o.dv, false)?;
+        if o.backward {
+            return Err(Error::param(
+                "backward",
+                true,
+                "a decreasing volume list is already a backward sweep",
+            ));
+        }
+        Direction::Backward
+    } else {
+        check_volumes(&o.dv)?;
+        Direction::Forward
+    };
     model.check_shape(x0)?;
     if !(o.jitter.is_finite() && o.jitter >= 0.0 && o.jitter < 1.0) {
         return Err(Error::param(
@@ -209,7 +236,7 @@ pub fn run(
     let mut solver = VolumeSolver::new(model, o.solver, o.tolerances)?;
     let mut rng = Rng::new(o.seed);
     let mut path = Pathway::default();
-    let mut sweep: Vec<(Direction, f64)> = o.dv.iter().map(|&v| (Direction::Forward, v)).collect();
+    let mut sweep: Vec<(Direction, f64)> = o.dv.iter().map(|&v| (first, v)).collect();
     if o.backward {
         sweep.extend(o.dv.iter().rev().skip(1).map(|&v| (Direction::Backward, v)));
     }
@@ -219,7 +246,7 @@ pub fn run(
     let mut prev: Option<(f64, Vec<f64>)> = None;
     let mut last: Option<(f64, Vec<f64>)> = None;
     let mut failures = 0;
-    let mut dir = Direction::Forward;
+    let mut dir = first;
     for (idx, &(d, dv)) in sweep.iter().enumerate() {
         if d != dir {
             dir = d;
@@ -285,8 +312,7 @@ pub fn run(
         path.steps.push(step);
         prev = last.take();
         last = Some((dv, x.clone()));
-        if o.stop_after_failures > 0 && failures >= o.stop_after_failures && d == Direction::Forward
-        {
+        if o.stop_after_failures > 0 && failures >= o.stop_after_failures && d == first {
             break;
         }
     }
@@ -308,5 +334,46 @@ mod tests {
         assert!(parse_volumes("0:x:0.1").is_err());
         assert!(check_volumes(&[0.1, 0.05]).is_err());
         assert!(check_volumes(&[0.1, 1.2]).is_err());
+        assert!(check_monotone(&[0.3, 0.2, 0.1], false).is_ok());
+        assert!(check_monotone(&[0.3, 0.2, 0.25], false).is_err());
+    }
+
+    #[test]
+    fn a_decreasing_volume_list_is_a_backward_sweep() {
+        let (m, t) = crate::model::testutil::sphere_with_topology(2);
+        let model = Model::new(
+            &m,
+            &t,
+            crate::model::Material {
+                gamma: 300.0,
+                f: 1.0,
+            },
+        )
+        .unwrap();
+        let fwd = PathwayOptions {
+            dv: vec![0.0, 0.05, 0.1],
+            save: vec![0.1],
+            ..Default::default()
+        };
+        let p = run(&model, m.flat(), &fwd, false, |_, _, _| {}).unwrap();
+        let back = PathwayOptions {
+            dv: vec![0.08, 0.05],
+            ..Default::default()
+        };
+        let q = run(&model, &p.shapes[0].2, &back, false, |_, _, _| {}).unwrap();
+        assert!(q.steps.iter().all(|s| s.direction == Direction::Backward));
+        assert_eq!(q.steps.len(), 2);
+        // A homogeneous shell has one branch: the backward energy at 0.05 is the forward one.
+        let (ef, eb) = (
+            p.steps[1].report.energy.total(),
+            q.steps[1].report.energy.total(),
+        );
+        assert!(q.steps[1].report.converged);
+        assert!((ef - eb).abs() <= 1e-6 * ef, "{ef} vs {eb}");
+        let both = PathwayOptions {
+            backward: true,
+            ..back
+        };
+        assert!(run(&model, &p.shapes[0].2, &both, false, |_, _, _| {}).is_err());
     }
 }
