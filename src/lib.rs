@@ -17,6 +17,7 @@ pub mod error;
 pub mod mesh;
 pub mod model;
 pub mod pathway;
+pub mod phase;
 pub mod render;
 pub mod rng;
 pub mod rundir;

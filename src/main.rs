@@ -478,6 +478,10 @@ fn run_scene(
     quiet: bool,
 ) -> Result<()> {
     use pollen::scene::{stamp, up_to_date, Scene};
+    let text = std::fs::read_to_string(path).with_context(|| format!("{}", path.display()))?;
+    if pollen::phase::is_phase_scene(&text) {
+        return run_phase(path, quick, data, quiet);
+    }
     let scene = Scene::read(path)?;
     let data = data.unwrap_or_else(|| PathBuf::from(if quick { "data/quick" } else { "data" }));
     let runs = scene.resolve(path, quick, &data)?;
@@ -542,6 +546,70 @@ fn run_scene(
         summary.push(format!("{name} {st} computed"));
     }
     std::fs::write(&done, summary.join("\n") + "\n")?;
+    Ok(())
+}
+
+/// `pollen run` for a phase-diagram scene: every grid point with its branch search, two at a
+/// time, resumable; then the diagram's CSVs.
+fn run_phase(
+    path: &std::path::Path,
+    quick: bool,
+    data: Option<PathBuf>,
+    quiet: bool,
+) -> Result<()> {
+    use pollen::phase::{self, PhaseScene};
+    let scene = PhaseScene::read(path)?;
+    let data = data.unwrap_or_else(|| PathBuf::from(if quick { "data/quick" } else { "data" }));
+    let plan = scene.plan(path, quick, &data)?;
+    let done = plan.out.join(".done");
+    let _ = std::fs::remove_file(&done);
+    let bar = if quiet {
+        indicatif::ProgressBar::hidden()
+    } else {
+        let b = indicatif::ProgressBar::new(plan.points.len() as u64);
+        b.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{prefix} [{bar:30}] {pos}/{len} points {msg} ({elapsed}, eta {eta})",
+            )
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+            .progress_chars("=> "),
+        );
+        b.set_prefix(scene.name.clone());
+        b
+    };
+    let rep = phase::run(path, &plan, |name, r, k, _| {
+        bar.set_position(k as u64);
+        match r {
+            Some(r) => {
+                let line = format!(
+                    "{name}: {} elongation {:.3} E {:.3} branches {} ({}){} {:.0} s",
+                    r.regime,
+                    r.elongation,
+                    r.energy,
+                    r.n_branches,
+                    r.branch,
+                    if r.converged { "" } else { " UNCONVERGED" },
+                    r.seconds
+                );
+                bar.set_message(line.clone());
+                bar.suspend(|| eprintln!("  {line}"));
+            }
+            None => bar.set_message(format!("{name}: up to date")),
+        }
+    })
+    .with_context(|| format!("phase scene {}", path.display()))?;
+    bar.finish_and_clear();
+    eprintln!(
+        "{}: {} points ({} computed, {} up to date) in {:.1} s -> {}",
+        scene.name,
+        rep.points,
+        rep.computed,
+        rep.cached,
+        rep.seconds,
+        rep.csv.display()
+    );
+    std::fs::create_dir_all(&plan.out)?;
+    std::fs::write(&done, format!("{}\n", rep.csv.display()))?;
     Ok(())
 }
 

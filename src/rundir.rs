@@ -256,14 +256,34 @@ fn io(path: &Path) -> impl Fn(std::io::Error) -> Error + '_ {
 /// The bytes of a CSV of serializable rows (header from the field names), refusing non-finite
 /// numbers. `path` only names the file in errors.
 pub fn csv_bytes<T: Serialize>(path: &Path, rows: &[T]) -> Result<Vec<u8>> {
+    csv_bytes_nullable(path, rows, &[])
+}
+
+/// [`csv_bytes`] where the columns named in `nullable` are optional (written empty when
+/// absent); a NaN or infinity anywhere is still refused.
+pub fn csv_bytes_nullable<T: Serialize>(
+    path: &Path,
+    rows: &[T],
+    nullable: &[&str],
+) -> Result<Vec<u8>> {
     let mut w = csv::Writer::from_writer(Vec::new());
     for r in rows {
         let v = serde_json::to_value(r)
             .map_err(|e| Error::Numerical(format!("{}: {e}", path.display())))?;
-        if has_non_finite(&v) {
+        let bad = if nullable.is_empty() {
+            has_non_finite(&v).then(String::new)
+        } else {
+            unexpected_null(&v, nullable)
+        };
+        if let Some(at) = bad {
             return Err(Error::Numerical(format!(
-                "{}: refusing to write a NaN or infinite value",
-                path.display()
+                "{}: refusing to write a NaN or infinite value{}",
+                path.display(),
+                if at.is_empty() {
+                    String::new()
+                } else {
+                    format!(" ({at})")
+                }
             )));
         }
         w.serialize(r)

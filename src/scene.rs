@@ -41,13 +41,13 @@ pub enum NumOrStr {
 }
 
 impl NumOrStr {
-    fn fraction(&self) -> std::result::Result<f64, String> {
+    pub(crate) fn fraction(&self) -> std::result::Result<f64, String> {
         match self {
             NumOrStr::Num(v) => Ok(*v),
             NumOrStr::Str(s) => parse_fraction(s),
         }
     }
-    fn psi(&self) -> std::result::Result<Psi, String> {
+    pub(crate) fn psi(&self) -> std::result::Result<Psi, String> {
         match self {
             NumOrStr::Num(v) => Ok(Psi(*v)),
             NumOrStr::Str(s) => s.parse(),

@@ -1,0 +1,1250 @@
+//! Phase diagrams of the folding regimes: an (f, gamma) grid of grains dried to one target
+//! volume, every point solved with a branch search, classified by measurement
+//! ([`crate::analysis::classify`]) and collected in one CSV per diagram.
+//!
+//! # Branch search (what the SI did by hand, automatic and recorded)
+//! Every point computes these branches at the target volume `dv`:
+//! - `forward`: the drying pathway from the sphere in steps of `dv_step` up to
+//!   `dv + overshoot`; its shape at `dv` is the first candidate and its C_n series gives the
+//!   point's symmetry-breaking volume.
+//! - `backward`: from the forward shape at `dv + overshoot` back to `dv` (the paper's backward
+//!   sweep, over the span that can change the answer at `dv`).
+//! - `jitter-<seed>`: from the forward shape at `dv - jitter_span`, every step jittered (each
+//!   vertex moved uniformly in a cube of edge `jitter` a; the SI used 1/10 a or less), up to `dv`.
+//! - `symmetric`: only where the forward shape at `dv` is not C_n symmetric, the pathway seeded
+//!   with the smallest-f point's forward shape at the same gamma at `symmetric_from` and
+//!   followed to `dv` without noise (the SI's procedure for the C3-symmetric branch). Computing
+//!   it where the forward shape is symmetric would repeat the forward branch.
+//!
+//! The SI also varied the penalty parameter of its penalty method; the default Newton solver
+//! holds the volume exactly (no penalty), so the different starts above take that role.
+//! The point's answer is the lowest-energy converged branch. Branch energies within
+//! `energy_tol` (relative) of each other count as one branch; a point with more than one
+//! distinct branch is marked `branches_disagree`, and the gap to the next branch is recorded.
+//! A point with no converged branch is written with `converged = false` and its best attempt.
+//!
+//! # Files
+//! `<data>/<scene>/<point>/point.json` per grid point (with its stamp: a point whose stamp is
+//! unchanged is not recomputed, so a killed sweep restarts where it stopped), the
+//! smallest-f points' seed shapes `seed.ply` (not committed: recomputed when needed), and, once
+//! every point is done, `<data>/<scene>.csv` (one row per point), `<data>/<scene>_sections.csv`
+//! (the equatorial cross-section of every answer, for the figures) and `<data>/<scene>.json`
+//! (provenance: scene, git revision, mesh, wall times).
+
+use crate::analysis::{Analyzer, Regime};
+use crate::analyze;
+use crate::aperture::ApertureSpec;
+use crate::error::{Error, Result};
+use crate::mesh::{ply, Mesh, Region, Topology};
+use crate::model::{Material, Model};
+use crate::pathway::{self, round12, Pathway, PathwayOptions};
+use crate::rundir;
+use crate::scene::{NumOrStr, SceneMesh};
+use crate::solve::{SolverKind, Tolerances};
+use crate::study::{self, MeshInput};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// A phase-diagram scene (`pipeline/phase_n<k>.toml`).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PhaseScene {
+    pub name: String,
+    #[serde(default)]
+    pub description: String,
+    pub mesh: SceneMesh,
+    #[serde(default)]
+    pub quick: PhaseQuick,
+    pub phase: PhaseSpec,
+    pub grid: PhaseGrid,
+    #[serde(default)]
+    pub branch: BranchSearch,
+}
+
+/// Quick-mode overrides (coarse mesh, coarse steps, small grid).
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PhaseQuick {
+    pub r2: Option<f64>,
+    pub dv_step: Option<f64>,
+    pub f: Option<Vec<f64>>,
+    pub gamma: Option<Vec<f64>>,
+}
+
+/// The grains of the diagram.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PhaseSpec {
+    /// Number of colpi.
+    pub n: usize,
+    /// A_ap/A0 (default 1/3).
+    #[serde(default = "default_area")]
+    pub area: NumOrStr,
+    /// Aperture shape (default "inf", pole-to-pole colpi).
+    #[serde(default = "default_psi")]
+    pub psi: NumOrStr,
+    /// Target Delta V/V0 of the diagram.
+    pub dv: f64,
+    /// Volume step of every sweep (default 0.01).
+    #[serde(default = "default_step")]
+    pub dv_step: f64,
+    /// Relative stationarity tolerance (default 1e-6).
+    #[serde(default = "default_kkt")]
+    pub kkt_tol: f64,
+    /// |V - V_target|/V0 tolerance (default 1e-10).
+    #[serde(default = "default_vol")]
+    pub vol_tol: f64,
+}
+
+/// The (f, gamma) grid.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PhaseGrid {
+    pub f: Vec<f64>,
+    pub gamma: Vec<f64>,
+}
+
+/// Which branches every point tries (see the module docs).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct BranchSearch {
+    /// The forward sweep goes this far past `dv` and comes back (0: no backward branch).
+    pub overshoot: f64,
+    /// Jitter cube edge in units of a.
+    pub jitter: f64,
+    /// One jittered branch per seed.
+    pub jitter_seeds: Vec<u64>,
+    /// The jittered branches start this far before `dv`.
+    pub jitter_span: f64,
+    /// Follow the symmetric branch seeded from the smallest f (where the forward shape is not
+    /// symmetric).
+    pub symmetric: bool,
+    /// Delta V/V0 at which the symmetric branch is seeded (SI: about 0.1).
+    pub symmetric_from: f64,
+    /// Relative energy difference below which two branches are the same.
+    pub energy_tol: f64,
+}
+
+impl Default for BranchSearch {
+    fn default() -> Self {
+        BranchSearch {
+            overshoot: 0.03,
+            jitter: 0.1,
+            jitter_seeds: vec![1, 2],
+            jitter_span: 0.05,
+            symmetric: true,
+            symmetric_from: 0.1,
+            energy_tol: 1e-6,
+        }
+    }
+}
+
+fn default_area() -> NumOrStr {
+    NumOrStr::Str("1/3".into())
+}
+fn default_psi() -> NumOrStr {
+    NumOrStr::Str("inf".into())
+}
+fn default_step() -> f64 {
+    0.01
+}
+fn default_kkt() -> f64 {
+    1e-6
+}
+fn default_vol() -> f64 {
+    1e-10
+}
+
+/// Everything a point's result depends on besides (f, gamma) (hashed into its stamp).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct PhaseContext {
+    pub scene: String,
+    pub apertures: ApertureSpec,
+    pub mesh: MeshInput,
+    pub dv: f64,
+    pub dv_step: f64,
+    pub tolerances: Tolerances,
+    pub branch: BranchSearch,
+    /// The f whose forward shapes seed the symmetric branch (the grid's smallest).
+    pub f_seed: f64,
+}
+
+/// One grid point to solve.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PointSpec {
+    pub f: f64,
+    pub gamma: f64,
+}
+
+impl PointSpec {
+    /// Directory name `f<f>_g<gamma>`.
+    pub fn name(&self) -> String {
+        format!("f{}_g{}", self.f, self.gamma)
+    }
+}
+
+/// The resolved diagram: context and points (smallest f first).
+#[derive(Clone, Debug)]
+pub struct PhasePlan {
+    pub ctx: PhaseContext,
+    pub points: Vec<PointSpec>,
+    pub out: PathBuf,
+    pub data: PathBuf,
+}
+
+impl PhaseScene {
+    /// Read a phase scene and check that it resolves in both modes.
+    pub fn read(path: &Path) -> Result<PhaseScene> {
+        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        let scene: PhaseScene = toml::from_str(&text).map_err(|e| Error::Scene {
+            path: path.into(),
+            reason: e.to_string().replace('\n', " "),
+        })?;
+        scene.plan(path, false, Path::new("data"))?;
+        scene.plan(path, true, Path::new("data"))?;
+        Ok(scene)
+    }
+
+    /// Resolve the scene for a mode, with outputs under `data`.
+    pub fn plan(&self, path: &Path, quick: bool, data: &Path) -> Result<PhasePlan> {
+        let err = |reason: String| Error::Scene {
+            path: path.into(),
+            reason,
+        };
+        let p = &self.phase;
+        let q = &self.quick;
+        let pick = |o: &Option<Vec<f64>>, d: &Vec<f64>| {
+            if quick {
+                o.clone().unwrap_or(d.clone())
+            } else {
+                d.clone()
+            }
+        };
+        let fs = pick(&q.f, &self.grid.f);
+        let gs = pick(&q.gamma, &self.grid.gamma);
+        if fs.is_empty() || gs.is_empty() {
+            return Err(err("the grid has no f or no gamma values".into()));
+        }
+        let r2 = if quick {
+            q.r2.unwrap_or(self.mesh.r2)
+        } else {
+            self.mesh.r2
+        };
+        let dv_step = if quick {
+            q.dv_step.unwrap_or(p.dv_step)
+        } else {
+            p.dv_step
+        };
+        let area = p.area.fraction().map_err(err)?;
+        let psi = p.psi.psi().map_err(err)?;
+        let apertures = if p.n == 0 {
+            ApertureSpec::None
+        } else {
+            ApertureSpec::Colpi { n: p.n, area, psi }
+        };
+        apertures.build().map_err(|e| err(e.to_string()))?;
+        if !(dv_step > 0.0 && dv_step < 0.5) {
+            return Err(err(format!("dv_step = {dv_step} must lie in (0, 0.5)")));
+        }
+        // Quick mode moves the branch spans to the coarse step (at least one step if set).
+        let mut b = self.branch.clone();
+        if quick {
+            let snap = |v: f64| {
+                if v > 0.0 {
+                    round12((v / dv_step).round().max(1.0) * dv_step)
+                } else {
+                    0.0
+                }
+            };
+            b.overshoot = snap(b.overshoot);
+            b.jitter_span = snap(b.jitter_span);
+            b.symmetric_from = snap(b.symmetric_from);
+        }
+        let b = &b;
+        let on_grid = |name: &str, v: f64| -> Result<()> {
+            let k = (v / dv_step).round();
+            if (k * dv_step - v).abs() > 1e-9 || v < 0.0 {
+                return Err(err(format!(
+                    "{name} = {v} is not a non-negative multiple of dv_step = {dv_step}"
+                )));
+            }
+            Ok(())
+        };
+        on_grid("dv", p.dv)?;
+        on_grid("overshoot", b.overshoot)?;
+        on_grid("jitter_span", b.jitter_span)?;
+        on_grid("symmetric_from", b.symmetric_from)?;
+        if !(p.dv > 0.0 && p.dv + b.overshoot < 1.0) {
+            return Err(err(format!(
+                "dv = {} (plus overshoot {}) must lie in (0, 1)",
+                p.dv, b.overshoot
+            )));
+        }
+        if b.jitter_span > p.dv || b.symmetric_from > p.dv {
+            return Err(err(
+                "jitter_span and symmetric_from must not exceed dv".into()
+            ));
+        }
+        if !(b.jitter.is_finite() && (0.0..1.0).contains(&b.jitter)) {
+            return Err(err(format!("jitter = {} must lie in [0, 1)", b.jitter)));
+        }
+        if !(b.energy_tol.is_finite() && b.energy_tol >= 0.0) {
+            return Err(err(format!("energy_tol = {} must be >= 0", b.energy_tol)));
+        }
+        let mut points = Vec::new();
+        let mut fs_sorted = fs.clone();
+        fs_sorted.sort_by(f64::total_cmp);
+        fs_sorted.dedup();
+        if fs_sorted.len() != fs.len() {
+            return Err(err("the grid repeats an f value".into()));
+        }
+        for &f in &fs_sorted {
+            for &gamma in &gs {
+                let material = Material { gamma, f };
+                material.validate().map_err(|e| err(e.to_string()))?;
+                points.push(PointSpec { f, gamma });
+            }
+        }
+        Ok(PhasePlan {
+            ctx: PhaseContext {
+                scene: self.name.clone(),
+                apertures,
+                mesh: MeshInput::Sphere {
+                    r2,
+                    seed: self.mesh.seed,
+                },
+                dv: round12(p.dv),
+                dv_step,
+                tolerances: Tolerances {
+                    kkt: p.kkt_tol,
+                    volume: p.vol_tol,
+                },
+                branch: b.clone(),
+                f_seed: fs_sorted[0],
+            },
+            points,
+            out: data.join(&self.name),
+            data: data.to_path_buf(),
+        })
+    }
+}
+
+/// True if the TOML text is a phase scene (has a `[phase]` table).
+pub fn is_phase_scene(text: &str) -> bool {
+    toml::from_str::<toml::Table>(text)
+        .map(|t| t.contains_key("phase"))
+        .unwrap_or(false)
+}
+
+/// One branch found at a point.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Branch {
+    /// `forward`, `backward`, `jitter-<seed>` or `symmetric`.
+    pub name: String,
+    /// E/rho_ex at the target volume (elastic only).
+    pub energy: f64,
+    pub converged: bool,
+    pub kkt: f64,
+    pub vol_err: f64,
+    pub regime: Regime,
+    /// C_n and mirror symmetry measures (R0 units).
+    pub cn: f64,
+    pub mirror: f64,
+    pub n_closed: usize,
+    pub elongation: f64,
+    /// Volume steps this branch solved and their wall time (s).
+    pub steps: usize,
+    pub seconds: f64,
+}
+
+/// One loop of the equatorial cross-section of a point's answer (mesh units, centred).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SectionPath {
+    pub points: Vec<[f64; 2]>,
+    /// Region of segment i (from point i to i + 1).
+    pub region: Vec<Region>,
+    pub closed: bool,
+}
+
+/// The result at one grid point (`point.json`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PointResult {
+    pub stamp: String,
+    pub pollen_version: String,
+    pub git_revision: String,
+    pub n: usize,
+    pub f: f64,
+    pub gamma: f64,
+    pub dv: f64,
+    pub regime: Regime,
+    /// 2 u_z/(u_x + u_y), (u_x+u_y)/4R0 and u_z/2R0 of the answer.
+    pub elongation: f64,
+    pub eq_size: f64,
+    pub z_size: f64,
+    pub energy: f64,
+    pub e_stretch: f64,
+    pub e_bend: f64,
+    /// Name of the branch that is the answer.
+    pub branch: String,
+    /// Distinct branches among the converged ones.
+    pub n_branches: usize,
+    /// Energy of the next distinct branch above the answer, minus the answer's.
+    pub energy_gap: Option<f64>,
+    pub branches_disagree: bool,
+    /// First forward Delta V/V0 where the C_n measure leaves its noise floor.
+    pub symmetry_breaking_dv: Option<f64>,
+    pub symmetry_floor: f64,
+    /// Largest Delta V/V0 at which the forward sweep converged (below `dv` if it gave up).
+    pub reached_dv: f64,
+    pub cn: f64,
+    pub mirror: f64,
+    pub n_closed: usize,
+    /// The answer converged (kkt and volume within tolerance).
+    pub converged: bool,
+    /// Wall time of the point (s).
+    pub seconds: f64,
+    pub branches: Vec<Branch>,
+    pub section: Vec<SectionPath>,
+}
+
+/// Stamp of a point: a hash of the context, (f, gamma) and the package version (hex).
+pub fn stamp(ctx: &PhaseContext, p: &PointSpec) -> String {
+    let json = serde_json::to_string(&(ctx, p)).unwrap_or_default();
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in json.bytes().chain(env!("CARGO_PKG_VERSION").bytes()) {
+        h ^= b as u64;
+        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    format!("{h:016x}")
+}
+
+/// Volumes from `a` to `b` (inclusive) in steps of `h`, either direction, rounded to 12
+/// decimals.
+fn volumes(a: f64, b: f64, h: f64) -> Vec<f64> {
+    let n = ((b - a).abs() / h).round() as usize;
+    let s = if b >= a { h } else { -h };
+    (0..=n).map(|k| round12(a + k as f64 * s)).collect()
+}
+
+/// The shared, read-only state of a sweep.
+pub struct Sweep<'a> {
+    pub ctx: &'a PhaseContext,
+    pub rest: Mesh,
+    pub topo: Topology,
+    pub analyzer: Analyzer,
+    pub rest_cn: f64,
+}
+
+impl<'a> Sweep<'a> {
+    /// Build the rest mesh and analyzer of a context.
+    pub fn new(ctx: &'a PhaseContext) -> Result<Sweep<'a>> {
+        let (rest, topo, _, _) = study::rest_mesh(&ctx.mesh, &ctx.apertures)?;
+        let analyzer = Analyzer::new(&rest, &topo, analyze::layout(&ctx.apertures)?)?;
+        let rest_cn = analyze::describe(&analyzer, "rest shape", rest.flat())?
+            .symmetry
+            .cn;
+        Ok(Sweep {
+            ctx,
+            rest,
+            topo,
+            analyzer,
+            rest_cn,
+        })
+    }
+
+    fn options(&self, dv: Vec<f64>, save: Vec<f64>) -> PathwayOptions {
+        PathwayOptions {
+            dv,
+            solver: SolverKind::Newton,
+            tolerances: self.ctx.tolerances,
+            save,
+            ..Default::default()
+        }
+    }
+
+    /// Solve one point. `seed` is the smallest-f forward shape at `symmetric_from` for the same
+    /// gamma (None at the smallest f itself). Returns the result and this point's forward shape
+    /// at `symmetric_from` (the seed for larger f).
+    pub fn solve(
+        &self,
+        p: &PointSpec,
+        seed: Option<&[f64]>,
+    ) -> Result<(PointResult, Option<Vec<f64>>)> {
+        let start = Instant::now();
+        let ctx = self.ctx;
+        let b = &ctx.branch;
+        let h = ctx.dv_step;
+        let dv = ctx.dv;
+        let top = round12(dv + b.overshoot);
+        let model = Model::new(
+            &self.rest,
+            &self.topo,
+            Material {
+                gamma: p.gamma,
+                f: p.f,
+            },
+        )?;
+        let j0 = round12(dv - b.jitter_span);
+        let s0 = round12(b.symmetric_from);
+        // Forward: every step's shape is kept for the C_n series.
+        let t = Instant::now();
+        let fwd = pathway::run(
+            &model,
+            self.rest.flat(),
+            &self.options(volumes(0.0, top, h), vec![]),
+            true,
+            |_, _, _| {},
+        )?;
+        let fwd_seconds = t.elapsed().as_secs_f64();
+        let cns: Vec<(pathway::Direction, f64, bool, f64)> = fwd
+            .steps
+            .par_iter()
+            .zip(&fwd.all_shapes)
+            .map(|(s, x)| {
+                let d = analyze::describe(&self.analyzer, "forward step", x)?;
+                Ok((s.direction, s.dv, s.report.converged, d.symmetry.cn))
+            })
+            .collect::<Result<_>>()?;
+        let floor = analyze::noise_floor(self.rest_cn, cns.iter().copied());
+        let symmetry_breaking_dv =
+            analyze::symmetry_breaking_dv(cns.iter().map(|c| (c.0, c.1, c.3)), floor);
+        let mut candidates: Vec<Candidate> = Vec::new();
+        // The furthest volume the forward sweep solved (it stops after repeated unconverged
+        // steps; such a point is reported unconverged with its last shape).
+        let reached_dv = fwd
+            .steps
+            .iter()
+            .filter(|s| s.report.converged)
+            .map(|s| s.dv)
+            .fold(0.0, f64::max);
+        match shape_at(&fwd, dv) {
+            Some(x) => Candidate::push(&mut candidates, "forward", &fwd, x, dv, fwd_seconds),
+            None => {
+                let (last, x) = fwd
+                    .steps
+                    .last()
+                    .zip(fwd.all_shapes.last())
+                    .ok_or_else(|| Error::Numerical(format!("{}: empty sweep", p.name())))?;
+                candidates.push(Candidate {
+                    name: "forward".into(),
+                    x: x.clone(),
+                    converged: false,
+                    kkt: last.report.kkt,
+                    vol_err: (last.dv - dv).abs().max(last.report.vol_err),
+                    steps: fwd.steps.len(),
+                    seconds: fwd_seconds,
+                });
+            }
+        }
+        // Backward from the overshoot.
+        if b.overshoot > 0.0 {
+            if let Some(x_top) = shape_at(&fwd, top) {
+                let t = Instant::now();
+                let dvs = volumes(top, dv, h)[1..].to_vec();
+                let back = pathway::run(
+                    &model,
+                    x_top,
+                    &self.options(dvs, vec![dv]),
+                    false,
+                    |_, _, _| {},
+                )?;
+                if let Some((_, _, x)) = back.shapes.first() {
+                    let secs = t.elapsed().as_secs_f64();
+                    Candidate::push(&mut candidates, "backward", &back, x, dv, secs);
+                }
+            }
+        }
+        // Jittered restarts.
+        if b.jitter > 0.0 && b.jitter_span > 0.0 {
+            if let Some(x_j) = shape_at(&fwd, j0) {
+                for &sd in &b.jitter_seeds {
+                    let t = Instant::now();
+                    let mut o = self.options(volumes(j0, dv, h)[1..].to_vec(), vec![dv]);
+                    o.jitter = b.jitter;
+                    o.seed = sd;
+                    let jp = pathway::run(&model, x_j, &o, false, |_, _, _| {})?;
+                    if let Some((_, _, x)) = jp.shapes.first() {
+                        let secs = t.elapsed().as_secs_f64();
+                        let name = format!("jitter-{sd}");
+                        Candidate::push(&mut candidates, &name, &jp, x, dv, secs);
+                    }
+                }
+            }
+        }
+        // Describe every candidate once.
+        let mut described = Vec::new();
+        for c in &candidates {
+            let d = analyze::describe(&self.analyzer, &c.name, &c.x)?;
+            let cl = crate::analysis::classify_explained(&d, floor);
+            described.push((d, cl));
+        }
+        // Symmetric branch, only where the forward answer is not symmetric.
+        let forward_symmetric = described[0].1.symmetric;
+        if b.symmetric && !forward_symmetric {
+            if let Some(seed) = seed {
+                let t = Instant::now();
+                let sp = pathway::run(
+                    &model,
+                    seed,
+                    &self.options(volumes(s0, dv, h), vec![dv]),
+                    false,
+                    |_, _, _| {},
+                )?;
+                if let Some((_, _, x)) = sp.shapes.first() {
+                    let secs = t.elapsed().as_secs_f64();
+                    Candidate::push(&mut candidates, "symmetric", &sp, x, dv, secs);
+                    let d = analyze::describe(&self.analyzer, "symmetric", x)?;
+                    let cl = crate::analysis::classify_explained(&d, floor);
+                    described.push((d, cl));
+                }
+            }
+        }
+        let branches: Vec<Branch> = candidates
+            .iter()
+            .zip(&described)
+            .map(|(c, (d, cl))| Branch {
+                name: c.name.clone(),
+                energy: model.energy(&c.x).total(),
+                converged: c.converged,
+                kkt: c.kkt,
+                vol_err: c.vol_err,
+                regime: cl.regime,
+                cn: d.symmetry.cn,
+                mirror: d.symmetry.mirror,
+                n_closed: d.closure.n_closed,
+                elongation: d.bbox.elongation,
+                steps: c.steps,
+                seconds: c.seconds,
+            })
+            .collect();
+        // The answer: lowest converged energy (lowest kkt if none converged).
+        let best = choose(&branches);
+        let (n_branches, energy_gap) = distinct(&branches, b.energy_tol);
+        let (d, cl) = &described[best];
+        let x_best = &candidates[best].x;
+        // The answer's full descriptors (the per-branch ones dropped their sections).
+        let pts: Vec<[f64; 3]> = x_best.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
+        let full = self.analyzer.describe(&pts)?;
+        let parts = model.energy(x_best);
+        for v in [parts.stretch, parts.bend, d.bbox.elongation] {
+            if !v.is_finite() {
+                return Err(Error::Numerical(format!(
+                    "{}: non-finite energy or size in the answer",
+                    p.name()
+                )));
+            }
+        }
+        let section = full
+            .section
+            .loops
+            .iter()
+            .map(|l| SectionPath {
+                points: l.points.clone(),
+                region: l.region.clone(),
+                closed: l.closed,
+            })
+            .collect();
+        let result = PointResult {
+            stamp: stamp(ctx, p),
+            pollen_version: env!("CARGO_PKG_VERSION").into(),
+            git_revision: rundir::GIT_REV.into(),
+            n: d.layout.n,
+            f: p.f,
+            gamma: p.gamma,
+            dv,
+            regime: cl.regime,
+            elongation: d.bbox.elongation,
+            eq_size: d.bbox.eq_size,
+            z_size: d.bbox.z_size,
+            energy: parts.total(),
+            e_stretch: parts.stretch,
+            e_bend: parts.bend,
+            branch: branches[best].name.clone(),
+            n_branches,
+            energy_gap,
+            branches_disagree: n_branches > 1,
+            symmetry_breaking_dv,
+            symmetry_floor: floor,
+            reached_dv,
+            cn: d.symmetry.cn,
+            mirror: d.symmetry.mirror,
+            n_closed: d.closure.n_closed,
+            converged: branches[best].converged,
+            seconds: start.elapsed().as_secs_f64(),
+            branches,
+            section,
+        };
+        let seed_out = shape_at(&fwd, s0).cloned();
+        Ok((result, seed_out))
+    }
+}
+
+/// The shape a pathway (run with `keep_all`) reached at target `v`.
+fn shape_at(path: &Pathway, v: f64) -> Option<&Vec<f64>> {
+    path.steps
+        .iter()
+        .position(|s| (s.dv - v).abs() < 1e-9)
+        .and_then(|i| path.all_shapes.get(i))
+}
+
+/// A branch's shape at the target volume with its solve report.
+struct Candidate {
+    name: String,
+    x: Vec<f64>,
+    converged: bool,
+    kkt: f64,
+    vol_err: f64,
+    steps: usize,
+    seconds: f64,
+}
+
+impl Candidate {
+    /// Add the branch `name` of `path` with shape `x` at target `v` (if `path` solved `v`).
+    fn push(list: &mut Vec<Candidate>, name: &str, path: &Pathway, x: &[f64], v: f64, secs: f64) {
+        if let Some(s) = path.steps.iter().find(|s| (s.dv - v).abs() < 1e-9) {
+            list.push(Candidate {
+                name: name.into(),
+                x: x.to_vec(),
+                converged: s.report.converged,
+                kkt: s.report.kkt,
+                vol_err: s.report.vol_err,
+                steps: path.steps.len(),
+                seconds: secs,
+            });
+        }
+    }
+}
+
+/// Index of the answer: the lowest energy among converged branches, or the lowest kkt if none
+/// converged.
+fn choose(branches: &[Branch]) -> usize {
+    let conv: Vec<usize> = (0..branches.len())
+        .filter(|&i| branches[i].converged && branches[i].energy.is_finite())
+        .collect();
+    if conv.is_empty() {
+        (0..branches.len())
+            .min_by(|&a, &b| branches[a].kkt.total_cmp(&branches[b].kkt))
+            .unwrap_or(0)
+    } else {
+        conv.into_iter()
+            .min_by(|&a, &b| branches[a].energy.total_cmp(&branches[b].energy))
+            .unwrap_or(0)
+    }
+}
+
+/// Number of distinct converged branch energies (relative tolerance `tol`) and the gap from the
+/// lowest to the next.
+fn distinct(branches: &[Branch], tol: f64) -> (usize, Option<f64>) {
+    let mut e: Vec<f64> = branches
+        .iter()
+        .filter(|b| b.converged && b.energy.is_finite())
+        .map(|b| b.energy)
+        .collect();
+    e.sort_by(f64::total_cmp);
+    let mut levels: Vec<f64> = Vec::new();
+    for v in e {
+        match levels.last() {
+            Some(&l) if (v - l).abs() <= tol * l.abs().max(1e-12) => {}
+            _ => levels.push(v),
+        }
+    }
+    let gap = (levels.len() > 1).then(|| levels[1] - levels[0]);
+    (levels.len(), gap)
+}
+
+/// What [`run`] did.
+#[derive(Clone, Debug, Serialize)]
+pub struct SweepReport {
+    pub points: usize,
+    pub computed: usize,
+    pub cached: usize,
+    pub seconds: f64,
+    pub csv: PathBuf,
+}
+
+fn point_dir(plan: &PhasePlan, p: &PointSpec) -> PathBuf {
+    plan.out.join(p.name())
+}
+
+/// A cached result whose stamp matches, if any.
+fn cached(plan: &PhasePlan, p: &PointSpec) -> Option<PointResult> {
+    let path = point_dir(plan, p).join("point.json");
+    let text = std::fs::read_to_string(path).ok()?;
+    let r: PointResult = serde_json::from_str(&text).ok()?;
+    (r.stamp == stamp(&plan.ctx, p)).then_some(r)
+}
+
+fn write_point(plan: &PhasePlan, p: &PointSpec, r: &PointResult) -> Result<()> {
+    let dir = point_dir(plan, p);
+    std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
+    let path = dir.join("point.json");
+    let bytes = rundir::json_bytes_finite(&path, r, &["energy_gap", "symmetry_breaking_dv"])?;
+    rundir::write_atomic(&path, &bytes)
+}
+
+fn write_seed(sweep: &Sweep, plan: &PhasePlan, p: &PointSpec, x: &[f64]) -> Result<()> {
+    let mut m = sweep.rest.clone();
+    for (q, c) in m.positions.iter_mut().zip(x.chunks_exact(3)) {
+        *q = [c[0], c[1], c[2]];
+    }
+    let dir = point_dir(plan, p);
+    std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
+    ply::write(
+        &dir.join("seed.ply"),
+        &m,
+        ply::PlyFormat::BinaryLittleEndian,
+    )
+}
+
+fn read_seed(sweep: &Sweep, plan: &PhasePlan, p: &PointSpec) -> Option<Vec<f64>> {
+    let m = ply::read(&point_dir(plan, p).join("seed.ply")).ok()?;
+    (m.faces == sweep.rest.faces).then(|| m.flat().to_vec())
+}
+
+/// Run a phase diagram: every point not yet done (in parallel over points; the smallest-f
+/// points first, since they seed the symmetric branches), then the CSVs and the provenance.
+/// `progress` gets (point name, result or None if cached, done, total).
+pub fn run(
+    scene_path: &Path,
+    plan: &PhasePlan,
+    progress: impl Fn(&str, Option<&PointResult>, usize, usize) + Sync,
+) -> Result<SweepReport> {
+    let start = Instant::now();
+    let total = plan.points.len();
+    let done = std::sync::atomic::AtomicUsize::new(0);
+    let sweep = Sweep::new(&plan.ctx)?;
+    let f_seed = plan.ctx.f_seed;
+    let (first, rest): (Vec<&PointSpec>, Vec<&PointSpec>) =
+        plan.points.iter().partition(|p| p.f == f_seed);
+    let seeds: std::sync::Mutex<std::collections::HashMap<u64, Vec<f64>>> = Default::default();
+    let computed = std::sync::atomic::AtomicUsize::new(0);
+    let need_seed = |p: &PointSpec| {
+        // The seeds are needed only if some larger-f point at this gamma is not cached.
+        rest.iter()
+            .any(|q| q.gamma == p.gamma && cached(plan, q).is_none())
+    };
+    let solve_one = |p: &PointSpec, seed: Option<Vec<f64>>| -> Result<Option<Vec<f64>>> {
+        let (r, s) = sweep.solve(p, seed.as_deref())?;
+        write_point(plan, p, &r)?;
+        computed.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        let k = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+        progress(&p.name(), Some(&r), k, total);
+        Ok(s)
+    };
+    first.par_iter().try_for_each(|p| -> Result<()> {
+        let cached_point = cached(plan, p).is_some();
+        let needs = need_seed(p);
+        let reused = match (cached_point, needs) {
+            (true, false) => Some(None),
+            (true, true) => read_seed(&sweep, plan, p).map(Some),
+            (false, _) => None,
+        };
+        let s = match reused {
+            Some(seed) => {
+                let k = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+                progress(&p.name(), None, k, total);
+                seed
+            }
+            None => {
+                // Not done, or done but its seed shape is gone (shapes are not committed).
+                let s = solve_one(p, None)?;
+                if let Some(x) = &s {
+                    write_seed(&sweep, plan, p, x)?;
+                }
+                s
+            }
+        };
+        if let Some(x) = s {
+            seeds.lock().expect("seed map").insert(p.gamma.to_bits(), x);
+        }
+        Ok(())
+    })?;
+    rest.par_iter().try_for_each(|p| -> Result<()> {
+        if cached(plan, p).is_some() {
+            let k = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+            progress(&p.name(), None, k, total);
+            return Ok(());
+        }
+        let seed = seeds
+            .lock()
+            .expect("seed map")
+            .get(&p.gamma.to_bits())
+            .cloned();
+        solve_one(p, seed)?;
+        Ok(())
+    })?;
+    // Every point is done: collect.
+    let results: Vec<PointResult> = plan
+        .points
+        .iter()
+        .map(|p| {
+            cached(plan, p).ok_or_else(|| {
+                Error::Mismatch(format!(
+                    "{}: point result missing after the sweep",
+                    p.name()
+                ))
+            })
+        })
+        .collect::<Result<_>>()?;
+    let csv = write_outputs(scene_path, plan, &results, start.elapsed().as_secs_f64())?;
+    let computed = computed.into_inner();
+    Ok(SweepReport {
+        points: total,
+        computed,
+        cached: total - computed.min(total),
+        seconds: start.elapsed().as_secs_f64(),
+        csv,
+    })
+}
+
+/// Columns of [`Row`] that may be empty.
+const ROW_NULLABLE: &[&str] = &[
+    "energy_gap",
+    "symmetry_breaking_dv",
+    "e_forward",
+    "e_backward",
+    "e_jitter_min",
+    "e_symmetric",
+];
+
+/// One row of `<scene>.csv`.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Row {
+    pub n: usize,
+    pub f: f64,
+    pub gamma: f64,
+    pub dv: f64,
+    pub regime: Regime,
+    pub elongation: f64,
+    pub energy: f64,
+    pub n_branches: usize,
+    pub energy_gap: Option<f64>,
+    pub symmetry_breaking_dv: Option<f64>,
+    pub converged: bool,
+    pub seconds: f64,
+    pub reached_dv: f64,
+    pub branch: String,
+    pub branches_disagree: bool,
+    pub eq_size: f64,
+    pub z_size: f64,
+    pub n_closed: usize,
+    pub cn: f64,
+    pub mirror: f64,
+    pub e_forward: Option<f64>,
+    pub e_backward: Option<f64>,
+    pub e_jitter_min: Option<f64>,
+    pub e_symmetric: Option<f64>,
+}
+
+impl From<&PointResult> for Row {
+    fn from(r: &PointResult) -> Row {
+        let e = |pred: &dyn Fn(&str) -> bool| {
+            r.branches
+                .iter()
+                .filter(|b| pred(&b.name) && b.converged)
+                .map(|b| b.energy)
+                .reduce(f64::min)
+        };
+        Row {
+            n: r.n,
+            f: r.f,
+            gamma: r.gamma,
+            dv: r.dv,
+            regime: r.regime,
+            elongation: r.elongation,
+            energy: r.energy,
+            n_branches: r.n_branches,
+            energy_gap: r.energy_gap,
+            symmetry_breaking_dv: r.symmetry_breaking_dv,
+            converged: r.converged,
+            seconds: r.seconds,
+            reached_dv: r.reached_dv,
+            branch: r.branch.clone(),
+            branches_disagree: r.branches_disagree,
+            eq_size: r.eq_size,
+            z_size: r.z_size,
+            n_closed: r.n_closed,
+            cn: r.cn,
+            mirror: r.mirror,
+            e_forward: e(&|n| n == "forward"),
+            e_backward: e(&|n| n == "backward"),
+            e_jitter_min: e(&|n| n.starts_with("jitter")),
+            e_symmetric: e(&|n| n == "symmetric"),
+        }
+    }
+}
+
+/// One point of a cross-section (`<scene>_sections.csv`).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct SectionRow {
+    pub f: f64,
+    pub gamma: f64,
+    pub path: usize,
+    pub closed: bool,
+    pub x: f64,
+    pub y: f64,
+    /// Region of the segment from this point to the next (`exine`/`aperture`; the last point of
+    /// a path repeats the region of its last segment).
+    pub region: String,
+}
+
+/// Provenance of a diagram (`<scene>.json`).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Provenance {
+    pub scene: String,
+    pub scene_file: PathBuf,
+    pub pollen_version: String,
+    pub git_revision: String,
+    pub context: PhaseContext,
+    pub points: usize,
+    /// Sum of the points' wall times (s; they run two at a time) and the sweep's wall time.
+    pub point_seconds: f64,
+    pub sweep_seconds: f64,
+    pub unconverged: Vec<String>,
+    pub branches_disagree: Vec<String>,
+}
+
+fn region_name(r: Region) -> &'static str {
+    match r {
+        Region::Exine => "exine",
+        Region::Aperture => "aperture",
+    }
+}
+
+/// Write the diagram's CSV, sections and provenance (atomically, all or nothing). Returns the
+/// CSV path.
+pub fn write_outputs(
+    scene_path: &Path,
+    plan: &PhasePlan,
+    results: &[PointResult],
+    sweep_seconds: f64,
+) -> Result<PathBuf> {
+    let name = &plan.ctx.scene;
+    let csv = plan.data.join(format!("{name}.csv"));
+    let sec = plan.data.join(format!("{name}_sections.csv"));
+    let prov = plan.data.join(format!("{name}.json"));
+    let rows: Vec<Row> = results.iter().map(Row::from).collect();
+    let mut srows = Vec::new();
+    for r in results {
+        for (k, l) in r.section.iter().enumerate() {
+            for (i, pt) in l.points.iter().enumerate() {
+                let reg = l
+                    .region
+                    .get(i)
+                    .or(l.region.last())
+                    .copied()
+                    .unwrap_or(Region::Exine);
+                srows.push(SectionRow {
+                    f: r.f,
+                    gamma: r.gamma,
+                    path: k,
+                    closed: l.closed,
+                    x: pt[0],
+                    y: pt[1],
+                    region: region_name(reg).into(),
+                });
+            }
+        }
+    }
+    let p = Provenance {
+        scene: name.clone(),
+        scene_file: scene_path.to_path_buf(),
+        pollen_version: env!("CARGO_PKG_VERSION").into(),
+        git_revision: rundir::GIT_REV.into(),
+        context: plan.ctx.clone(),
+        points: results.len(),
+        point_seconds: results.iter().map(|r| r.seconds).sum(),
+        sweep_seconds,
+        unconverged: results
+            .iter()
+            .filter(|r| !r.converged)
+            .map(|r| format!("f{}_g{}", r.f, r.gamma))
+            .collect(),
+        branches_disagree: results
+            .iter()
+            .filter(|r| r.branches_disagree)
+            .map(|r| format!("f{}_g{}", r.f, r.gamma))
+            .collect(),
+    };
+    std::fs::create_dir_all(&plan.data).map_err(|e| Error::io(&plan.data, e))?;
+    rundir::write_all_atomic(&[
+        (
+            csv.clone(),
+            rundir::csv_bytes_nullable(&csv, &rows, ROW_NULLABLE)?,
+        ),
+        (sec.clone(), rundir::csv_bytes(&sec, &srows)?),
+        (prov.clone(), rundir::json_bytes(&prov, &p)?),
+    ])?;
+    Ok(csv)
+}
+
+/// Read a diagram's CSV.
+pub fn read_csv(path: &Path) -> Result<Vec<Row>> {
+    let mut r = csv::Reader::from_path(path)
+        .map_err(|e| Error::Mismatch(format!("{}: {e}", path.display())))?;
+    r.deserialize()
+        .map(|row| row.map_err(|e| Error::Mismatch(format!("{}: {e}", path.display()))))
+        .collect()
+}
+
+/// Read a diagram's sections CSV.
+pub fn read_sections(path: &Path) -> Result<Vec<SectionRow>> {
+    let mut r = csv::Reader::from_path(path)
+        .map_err(|e| Error::Mismatch(format!("{}: {e}", path.display())))?;
+    r.deserialize()
+        .map(|row| row.map_err(|e| Error::Mismatch(format!("{}: {e}", path.display()))))
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn branch(name: &str, energy: f64, converged: bool, kkt: f64) -> Branch {
+        Branch {
+            name: name.into(),
+            energy,
+            converged,
+            kkt,
+            vol_err: 0.0,
+            regime: Regime::Open,
+            cn: 0.0,
+            mirror: 0.0,
+            n_closed: 0,
+            elongation: 1.0,
+            steps: 1,
+            seconds: 0.0,
+        }
+    }
+
+    #[test]
+    fn the_answer_is_the_lowest_converged_branch() {
+        let b = vec![
+            branch("forward", 10.0, true, 1e-7),
+            branch("backward", 9.0, false, 1e-2),
+            branch("jitter-1", 9.5, true, 1e-7),
+            branch("jitter-2", 9.5 + 1e-8, true, 1e-7),
+        ];
+        assert_eq!(choose(&b), 2);
+        let (n, gap) = distinct(&b, 1e-6);
+        assert_eq!(n, 2, "9.5 and 9.5 + 1e-8 are one branch, 10 another");
+        assert!((gap.unwrap() - 0.5).abs() < 1e-12);
+        let none = vec![branch("a", 1.0, false, 1e-3), branch("b", 0.5, false, 1e-1)];
+        assert_eq!(choose(&none), 0, "lowest kkt when nothing converged");
+        assert_eq!(distinct(&none, 1e-6), (0, None));
+    }
+
+    #[test]
+    fn volume_lists_run_both_ways() {
+        assert_eq!(
+            volumes(0.3, 0.35, 0.01),
+            vec![0.3, 0.31, 0.32, 0.33, 0.34, 0.35]
+        );
+        assert_eq!(volumes(0.38, 0.35, 0.01), vec![0.38, 0.37, 0.36, 0.35]);
+    }
+
+    const SCENE: &str = r#"
+name = "phase_t"
+[mesh]
+r2 = 592.4
+[quick]
+r2 = 20.0
+dv_step = 0.05
+f = [0.1, 0.01]
+gamma = [300]
+[phase]
+n = 3
+dv = 0.35
+[grid]
+f = [0.01, 0.1]
+gamma = [1000, 7000]
+"#;
+
+    #[test]
+    fn scenes_plan_points_smallest_f_first() {
+        let s: PhaseScene = toml::from_str(SCENE).unwrap();
+        let full = s.plan(Path::new("t.toml"), false, Path::new("d")).unwrap();
+        assert_eq!(full.points.len(), 4);
+        assert_eq!(full.ctx.f_seed, 0.01);
+        assert_eq!(full.points[0].name(), "f0.01_g1000");
+        assert_eq!(full.out, Path::new("d/phase_t"));
+        let quick = s.plan(Path::new("t.toml"), true, Path::new("d")).unwrap();
+        assert_eq!(quick.points.len(), 2);
+        assert_eq!(quick.points[0].f, 0.01, "sorted by f");
+        assert_eq!(quick.ctx.dv_step, 0.05);
+        assert_eq!(
+            quick.ctx.branch.overshoot, 0.05,
+            "0.03 snapped to one coarse step"
+        );
+        assert_ne!(
+            stamp(&full.ctx, &full.points[0]),
+            stamp(&quick.ctx, &quick.points[0])
+        );
+        assert!(is_phase_scene(SCENE));
+        assert!(!is_phase_scene("name = 'x'\n[mesh]\nr2 = 1\n"));
+    }
+
+    #[test]
+    fn bad_phase_scenes_are_named() {
+        let plan = |t: &str| {
+            let s: PhaseScene = toml::from_str(t).unwrap();
+            s.plan(Path::new("x.toml"), false, Path::new("d"))
+                .unwrap_err()
+                .to_string()
+        };
+        let off_grid = SCENE.replace("dv = 0.35", "dv = 0.355");
+        assert!(plan(&off_grid).contains("not a non-negative multiple"));
+        let bad_f = SCENE.replace("f = [0.01, 0.1]", "f = [0.01, 1.5]");
+        assert!(plan(&bad_f).contains("1.5"), "{}", plan(&bad_f));
+        let repeated = SCENE.replace("f = [0.01, 0.1]", "f = [0.1, 0.1]");
+        assert!(plan(&repeated).contains("repeats"));
+    }
+
+    /// A whole (tiny) diagram: every point converges, is classified, the CSVs are complete and
+    /// finite, and a second run recomputes nothing.
+    #[test]
+    fn a_tiny_diagram_runs_and_resumes() {
+        let dir = std::env::temp_dir().join(format!("pollen-phase-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let text = r#"
+name = "phase_tiny"
+[mesh]
+r2 = 60.0
+[phase]
+n = 3
+dv = 0.2
+dv_step = 0.05
+[grid]
+f = [0.05, 0.3]
+gamma = [1000]
+[branch]
+overshoot = 0.05
+jitter_span = 0.05
+jitter_seeds = [1]
+symmetric_from = 0.1
+"#;
+        let s: PhaseScene = toml::from_str(text).unwrap();
+        let plan = s.plan(Path::new("tiny.toml"), false, &dir).unwrap();
+        let rep = run(Path::new("tiny.toml"), &plan, |_, _, _, _| {}).unwrap();
+        assert_eq!((rep.points, rep.computed), (2, 2));
+        let rows = read_csv(&rep.csv).unwrap();
+        assert_eq!(rows.len(), 2);
+        for r in &rows {
+            assert!(r.converged, "{r:?}");
+            assert!(r.energy > 0.0 && r.elongation > 0.0);
+            assert!(r.e_forward.is_some() && r.e_backward.is_some() && r.e_jitter_min.is_some());
+            assert!(
+                r.energy <= r.e_forward.unwrap() + 1e-12,
+                "answer is the lowest branch"
+            );
+        }
+        let secs = read_sections(&dir.join("phase_tiny_sections.csv")).unwrap();
+        assert!(secs.iter().any(|s| s.gamma == 1000.0 && s.f == 0.05));
+        let again = run(Path::new("tiny.toml"), &plan, |_, _, _, _| {}).unwrap();
+        assert_eq!(again.computed, 0, "resumed: nothing recomputed");
+        assert_eq!(read_csv(&again.csv).unwrap().len(), 2);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}
