@@ -24,9 +24,10 @@ FIG := figures
 MESH_R2 := $(R2)
 endif
 
-FIGURES := $(FIG)/mesh.png $(FIG)/fig2.png $(FIG)/fig5.png
+FIGURES := $(FIG)/mesh.png $(FIG)/fig2.png $(FIG)/fig5.png \
+	$(FIG)/fig3.png $(FIG)/fig4.png $(FIG)/s-phase-n2.png $(FIG)/s-phase-n4.png
 
-.PHONY: figures quick test check bench stages convergence area aperture-shape
+.PHONY: figures quick test check bench stages convergence area aperture-shape phase
 
 figures: $(FIGURES)
 
@@ -59,6 +60,26 @@ $(FIG)/fig5.png: $(DATA)/tricolpate/.done
 	$(BIN) figure-fig5 --run $(DATA)/tricolpate/g10000_f0.01 --run $(DATA)/tricolpate/g1000_f0.01 \
 		--run $(DATA)/tricolpate/g7000_f0.1 --mark-dv 0.18 \
 		--mark-label "paper: the f = 0.01 pathways part near 0.18" --out $(FIG)/fig5
+
+# Stage: phase diagrams (one scene per n; resumable, points whose stamp is unchanged are kept).
+PHASE_CSV := $(foreach k,1 2 3 4,$(DATA)/phase_n$(k).csv)
+phase: $(PHASE_CSV)
+$(DATA)/phase_n%.csv: pipeline/phase_n%.toml $(BIN)
+	$(BIN) $(QUIET) run $< $(MODE) --data $(DATA)
+
+$(FIG)/fig3.png: $(DATA)/phase_n3.csv
+	@mkdir -p $(FIG)
+	$(BIN) figure-phase --data $(DATA)/phase_n3 --name fig3 \
+		--title "n = 3 at Delta V/V0 = 0.35: cross-sections, elongation, regime" --out $(FIG)/fig3
+
+$(FIG)/s-phase-n%.png: $(DATA)/phase_n%.csv
+	@mkdir -p $(FIG)
+	$(BIN) figure-phase --data $(DATA)/phase_n$* --name s-phase-n$* \
+		--title "n = $*: cross-sections, elongation, regime" --out $(FIG)/s-phase-n$*
+
+$(FIG)/fig4.png: $(PHASE_CSV)
+	@mkdir -p $(FIG)
+	$(BIN) figure-fig4 $(foreach k,1 2 3 4,--data $(DATA)/phase_n$(k)) --out $(FIG)/fig4
 
 # Data stages whose figures are still to come.
 convergence: $(DATA)/convergence/.done

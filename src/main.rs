@@ -91,6 +91,27 @@ enum Cmd {
         #[arg(long)]
         out: PathBuf,
     },
+    /// Draw a phase diagram (cross-sections on the (f, gamma) grid) from a phase CSV stem.
+    FigurePhase {
+        /// Stem of the phase data: `data/phase_n3` reads data/phase_n3.csv and
+        /// data/phase_n3_sections.csv.
+        #[arg(long)]
+        data: PathBuf,
+        #[arg(long, default_value = "")]
+        title: String,
+        /// Figure name recorded in the provenance sidecar (fig3, s-phase-n2, ...).
+        #[arg(long)]
+        name: String,
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Draw Fig. 4 (regimes for several n) from phase CSV stems, in panel order.
+    FigureFig4 {
+        #[arg(long, required = true)]
+        data: Vec<PathBuf>,
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Run a pipeline stage: every fold of a scene file, skipping up-to-date runs.
     Run {
         /// Scene file (pipeline/*.toml).
@@ -461,6 +482,31 @@ fn run(cli: Cli) -> Result<()> {
                 inset_run: None,
             };
             let fig = pollen::render::fig5_with(&runs, &out, &opts)?;
+            println!("{}", fig.svg_path.display());
+        }
+        Cmd::FigurePhase {
+            data,
+            title,
+            name,
+            out,
+        } => {
+            let fig = pollen::render::phase_figs::phase_grid_figure(&data, &title, &name, &out)?;
+            println!("{}", fig.svg_path.display());
+        }
+        Cmd::FigureFig4 { data, out } => {
+            let stems: Vec<(String, &std::path::Path)> = data
+                .iter()
+                .map(|p| {
+                    let n = p
+                        .file_name()
+                        .unwrap_or_default()
+                        .to_string_lossy()
+                        .trim_start_matches("phase_n")
+                        .to_string();
+                    (format!("n = {n}"), p.as_path())
+                })
+                .collect();
+            let fig = pollen::render::phase_figs::regime_map_figure(&stems, &out)?;
             println!("{}", fig.svg_path.display());
         }
         Cmd::Accuracy(a) => accuracy(a, cli.quiet)?,

@@ -18,6 +18,8 @@
 //! - [`run_data`]: a `fold` run directory read back (pathway rows, saved shapes analysed).
 //! - [`insets`]: 3D shapes coloured by mean curvature in their bounding boxes, colour keys,
 //!   equatorial band sections.
+//! - [`phase_figs`]: phase diagrams (Fig. 3, the SI diagrams for n = 2, 4) and the regime
+//!   maps of Fig. 4, from the phase CSVs.
 //! - [`pathway_figs`]: the paper's Fig. 2 (one pathway with shape insets) and Fig. 5 (three
 //!   pathways and the equatorial aperture length).
 //!
@@ -33,6 +35,7 @@ pub mod font;
 pub mod insets;
 pub mod mesh_figure;
 pub mod pathway_figs;
+pub mod phase_figs;
 pub mod plot;
 pub mod provenance;
 pub mod run_data;
