@@ -354,6 +354,9 @@ pub struct Branch {
     pub mirror: f64,
     pub n_closed: usize,
     pub elongation: f64,
+    /// Pairs of triangles sharing no vertex that intersect (exact test): a branch whose
+    /// shell passes through itself is not a physical shape and is never the answer.
+    pub intersections: usize,
     /// Volume steps this branch solved and their wall time (s).
     pub steps: usize,
     pub seconds: f64,
@@ -401,8 +404,10 @@ pub struct PointResult {
     pub cn: f64,
     pub mirror: f64,
     pub n_closed: usize,
-    /// The answer converged (kkt and volume within tolerance).
+    /// The answer converged (kkt and volume within tolerance) and does not pass through itself.
     pub converged: bool,
+    /// Self-intersecting triangle pairs of the answer (0 unless no branch was admissible).
+    pub intersections: usize,
     /// Wall time of the point (s).
     pub seconds: f64,
     pub branches: Vec<Branch>,
@@ -615,6 +620,7 @@ impl<'a> Sweep<'a> {
                 mirror: d.symmetry.mirror,
                 n_closed: d.closure.n_closed,
                 elongation: d.bbox.elongation,
+                intersections: crate::contact::self_intersections(&self.rest.faces, &c.x).len(),
                 steps: c.steps,
                 seconds: c.seconds,
             })
@@ -671,7 +677,8 @@ impl<'a> Sweep<'a> {
             cn: d.symmetry.cn,
             mirror: d.symmetry.mirror,
             n_closed: d.closure.n_closed,
-            converged: branches[best].converged,
+            converged: admissible(&branches[best]),
+            intersections: branches[best].intersections,
             seconds: start.elapsed().as_secs_f64(),
             branches,
             section,
@@ -717,11 +724,16 @@ impl Candidate {
     }
 }
 
-/// Index of the answer: the lowest energy among converged branches, or the lowest kkt if none
-/// converged.
+/// A branch that may be the answer: converged, finite, and not passing through itself.
+fn admissible(b: &Branch) -> bool {
+    b.converged && b.energy.is_finite() && b.intersections == 0
+}
+
+/// Index of the answer: the lowest energy among admissible branches, or the lowest kkt if none
+/// is admissible.
 fn choose(branches: &[Branch]) -> usize {
     let conv: Vec<usize> = (0..branches.len())
-        .filter(|&i| branches[i].converged && branches[i].energy.is_finite())
+        .filter(|&i| admissible(&branches[i]))
         .collect();
     if conv.is_empty() {
         (0..branches.len())
@@ -734,12 +746,12 @@ fn choose(branches: &[Branch]) -> usize {
     }
 }
 
-/// Number of distinct converged branch energies (relative tolerance `tol`) and the gap from the
-/// lowest to the next.
+/// Number of distinct admissible branch energies (relative tolerance `tol`) and the gap from
+/// the lowest to the next.
 fn distinct(branches: &[Branch], tol: f64) -> (usize, Option<f64>) {
     let mut e: Vec<f64> = branches
         .iter()
-        .filter(|b| b.converged && b.energy.is_finite())
+        .filter(|b| admissible(b))
         .map(|b| b.energy)
         .collect();
     e.sort_by(f64::total_cmp);
@@ -923,6 +935,7 @@ pub struct Row {
     pub energy_gap: Option<f64>,
     pub symmetry_breaking_dv: Option<f64>,
     pub converged: bool,
+    pub intersections: usize,
     pub seconds: f64,
     pub reached_dv: f64,
     pub branch: String,
@@ -943,7 +956,7 @@ impl From<&PointResult> for Row {
         let e = |pred: &dyn Fn(&str) -> bool| {
             r.branches
                 .iter()
-                .filter(|b| pred(&b.name) && b.converged)
+                .filter(|b| pred(&b.name) && admissible(b))
                 .map(|b| b.energy)
                 .reduce(f64::min)
         };
@@ -959,6 +972,7 @@ impl From<&PointResult> for Row {
             energy_gap: r.energy_gap,
             symmetry_breaking_dv: r.symmetry_breaking_dv,
             converged: r.converged,
+            intersections: r.intersections,
             seconds: r.seconds,
             reached_dv: r.reached_dv,
             branch: r.branch.clone(),
@@ -1114,6 +1128,7 @@ mod tests {
             mirror: 0.0,
             n_closed: 0,
             elongation: 1.0,
+            intersections: 0,
             steps: 1,
             seconds: 0.0,
         }
@@ -1134,6 +1149,11 @@ mod tests {
         let none = vec![branch("a", 1.0, false, 1e-3), branch("b", 0.5, false, 1e-1)];
         assert_eq!(choose(&none), 0, "lowest kkt when nothing converged");
         assert_eq!(distinct(&none, 1e-6), (0, None));
+        let mut crossed = b.clone();
+        crossed[2].intersections = 3;
+        crossed[3].intersections = 1;
+        assert_eq!(choose(&crossed), 0, "a self-intersecting branch is never the answer");
+        assert_eq!(distinct(&crossed, 1e-6).0, 1);
     }
 
     #[test]

@@ -436,6 +436,7 @@ mod tests {
             energy_gap: None,
             symmetry_breaking_dv: None,
             converged,
+            intersections: 0,
             seconds: 1.0,
             reached_dv: 0.35,
             branch: "forward".into(),

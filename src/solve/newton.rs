@@ -57,6 +57,11 @@ pub struct NewtonOptions {
     pub exact_preconditioner: bool,
     /// Precision of the stored Cholesky factor (default single: see [`super::precond`]).
     pub precond_precision: Precision,
+    /// Stop as stalled when max(kkt, vol_err) has not halved over this many iterations
+    /// (default 50; 0: never). The converged solves of the paper-resolution pathways take at
+    /// most 37 iterations in all (Fig. 2 pathway), so a window of 50 only cuts solves that
+    /// were going to hit `max_iterations`.
+    pub stall_window: usize,
 }
 
 impl Default for NewtonOptions {
@@ -71,6 +76,7 @@ impl Default for NewtonOptions {
             forcing: 0.1,
             exact_preconditioner: false,
             precond_precision: Precision::Single,
+            stall_window: 50,
         }
     }
 }
@@ -323,6 +329,7 @@ impl<'m> Newton<'m> {
         let sigma = model.volume_stiffness();
         let mut it = 0usize;
         let mut fails = 0usize;
+        let mut history: Vec<f64> = Vec::new();
         let (stop, kkt, vol_err, mu, energy) = loop {
             let e = model.energy_grad(x, &mut self.buf.g, &mut self.ws);
             self.evaluations += 1;
@@ -338,6 +345,19 @@ impl<'m> Newton<'m> {
             }
             if it >= o.max_iterations {
                 break (Stop::MaxIterations, kkt, vol_err, mu, e);
+            }
+            // Stagnation: the residual has not halved over the last `stall_window` iterations
+            // (a crushed aperture triangle makes the energy non-smooth there and Newton crawls
+            // with kkt ~ 1; see MODEL-NOTES 6). Reported as stalled, never as converged.
+            history.push(kkt.max(vol_err));
+            if o.stall_window > 0 && history.len() > o.stall_window {
+                let past = history[history.len() - 1 - o.stall_window..history.len() - 1]
+                    .iter()
+                    .fold(f64::INFINITY, |a, &b| a.min(b));
+                let old = history[history.len() - 1 - o.stall_window];
+                if kkt.max(vol_err) > 0.5 * old && past >= 0.5 * old {
+                    break (Stop::Stalled, kkt, vol_err, mu, e);
+                }
             }
             if self.stale || !self.have_factor {
                 self.refactor(x, mu)?;
