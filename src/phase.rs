@@ -1234,10 +1234,10 @@ name = "phase_tiny"
 r2 = 60.0
 [phase]
 n = 3
-dv = 0.2
+dv = 0.15
 dv_step = 0.05
 [grid]
-f = [0.05, 0.3]
+f = [0.1, 0.5]
 gamma = [1000]
 [branch]
 overshoot = 0.05
@@ -1252,7 +1252,7 @@ symmetric_from = 0.1
         let rows = read_csv(&rep.csv).unwrap();
         assert_eq!(rows.len(), 2);
         for r in &rows {
-            assert!(r.converged, "{r:?}");
+            assert!(r.converged && r.intersections == 0, "{r:?}");
             assert!(r.energy > 0.0 && r.elongation > 0.0);
             assert!(r.e_forward.is_some() && r.e_backward.is_some() && r.e_jitter_min.is_some());
             assert!(
@@ -1261,7 +1261,7 @@ symmetric_from = 0.1
             );
         }
         let secs = read_sections(&dir.join("phase_tiny_sections.csv")).unwrap();
-        assert!(secs.iter().any(|s| s.gamma == 1000.0 && s.f == 0.05));
+        assert!(secs.iter().any(|s| s.gamma == 1000.0 && s.f == 0.1));
         let again = run(Path::new("tiny.toml"), &plan, |_, _, _, _| {}).unwrap();
         assert_eq!(again.computed, 0, "resumed: nothing recomputed");
         assert_eq!(read_csv(&again.csv).unwrap().len(), 2);
