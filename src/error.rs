@@ -29,13 +29,11 @@ pub enum Error {
     /// A numerical failure (non-finite value, singular system) that the caller must not ignore.
     #[error("numerical failure: {0}")]
     Numerical(String),
-    /// An input/output failure, with the path it concerns.
-    #[error("{path}: {source}")]
-    Io {
-        path: PathBuf,
-        #[source]
-        source: std::io::Error,
-    },
+    /// An input/output failure, with the path it concerns. The cause is part of the message
+    /// and deliberately not exposed as `source()`, so that error-chain printers (anyhow's
+    /// `{:#}`) do not repeat it.
+    #[error("{path}: {cause}")]
+    Io { path: PathBuf, cause: std::io::Error },
 }
 
 /// Result alias for the library.
@@ -55,7 +53,7 @@ impl Error {
     pub fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
         Error::Io {
             path: path.into(),
-            source,
+            cause: source,
         }
     }
 }
