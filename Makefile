@@ -24,7 +24,7 @@ FIG := figures
 MESH_R2 := $(R2)
 endif
 
-FIGURES := $(FIG)/mesh.png $(FIG)/fig2.png $(FIG)/fig5.png
+FIGURES := $(FIG)/mesh.png $(FIG)/fig2.png $(FIG)/fig5.png $(FIG)/s-strain.png
 
 .PHONY: figures quick test check bench stages convergence area aperture-shape
 
@@ -59,6 +59,12 @@ $(FIG)/fig5.png: $(DATA)/tricolpate/.done
 	$(BIN) figure-fig5 --run $(DATA)/tricolpate/g10000_f0.01 --run $(DATA)/tricolpate/g1000_f0.01 \
 		--run $(DATA)/tricolpate/g7000_f0.1 --mark-dv 0.18 \
 		--mark-label "paper: the f = 0.01 pathways part near 0.18" --out $(FIG)/fig5
+
+# SI strain map: the gamma = 10000, f = 0.01 pathway of the tricolpate stage at the paper's
+# volumes (quick mode draws the nearest saved shapes).
+$(FIG)/s-strain.png: $(DATA)/tricolpate/.done
+	@mkdir -p $(FIG)
+	$(BIN) figure-s-strain --run $(DATA)/tricolpate/g10000_f0.01 --dv 0.16,0.35 --out $(FIG)/s-strain
 
 # Data stages whose figures are still to come.
 convergence: $(DATA)/convergence/.done

@@ -91,6 +91,16 @@ enum Cmd {
         #[arg(long)]
         out: PathBuf,
     },
+    /// Draw the SI strain map (edges coloured by (l - l0)/l0, two viewpoints) from a run.
+    FigureSStrain {
+        #[arg(long)]
+        run: PathBuf,
+        /// Volumes Delta V/V0 to draw (the nearest saved shape of each).
+        #[arg(long, value_delimiter = ',', default_value = "0.16,0.35")]
+        dv: Vec<f64>,
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Run a pipeline stage: every fold of a scene file, skipping up-to-date runs.
     Run {
         /// Scene file (pipeline/*.toml).
@@ -461,6 +471,10 @@ fn run(cli: Cli) -> Result<()> {
                 inset_run: None,
             };
             let fig = pollen::render::fig5_with(&runs, &out, &opts)?;
+            println!("{}", fig.svg_path.display());
+        }
+        Cmd::FigureSStrain { run, dv, out } => {
+            let fig = pollen::render::strain_fig::strain_figure(&run, &dv, &out)?;
             println!("{}", fig.svg_path.display());
         }
         Cmd::Accuracy(a) => accuracy(a, cli.quiet)?,

@@ -18,6 +18,7 @@
 //! - [`run_data`]: a `fold` run directory read back (pathway rows, saved shapes analysed).
 //! - [`insets`]: 3D shapes coloured by mean curvature in their bounding boxes, colour keys,
 //!   equatorial band sections.
+//! - [`strain_fig`]: the SI strain map (edges coloured by (l - l0)/l0, two viewpoints).
 //! - [`pathway_figs`]: the paper's Fig. 2 (one pathway with shape insets) and Fig. 5 (three
 //!   pathways and the equatorial aperture length).
 //!
@@ -38,6 +39,7 @@ pub mod provenance;
 pub mod run_data;
 pub mod section;
 pub mod shade;
+pub mod strain_fig;
 
 pub use figure::{fnv1a64, render_rgb, render_svg, write_figure, Draw, FigureOutput};
 pub use font::ensure_font;

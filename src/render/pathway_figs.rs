@@ -51,14 +51,14 @@ pub const FIG5_MAX_INSETS: usize = 7;
 pub type Curve = Vec<(f64, f64, bool)>;
 
 /// Colour of warnings in the picture (unconverged insets, missing shapes): vermillion.
-const WARN: RGBColor = OKABE_ITO[1];
+pub(crate) const WARN: RGBColor = OKABE_ITO[1];
 
 /// The x-axis label of every pathway panel.
-const DV_LABEL: &str = "ΔV/V₀";
+pub(crate) const DV_LABEL: &str = "ΔV/V₀";
 
 /// Line colour, pattern and width of the i-th pathway of Fig. 5 (the paper's order: full,
 /// dotted, dashed): black, blue, vermillion (Okabe-Ito).
-fn style_of(i: usize) -> (RGBColor, Dash, u32) {
+pub(crate) fn style_of(i: usize) -> (RGBColor, Dash, u32) {
     match i % 3 {
         0 => (OKABE_ITO[6], Dash::Solid, 2),
         1 => (OKABE_ITO[0], Dash::Dotted, 3),
@@ -166,7 +166,7 @@ pub struct Fig5Summary {
     pub insets: Vec<InsetSummary>,
 }
 
-fn point(r: &Row, rho_ex: f64) -> PathwayPoint {
+pub(crate) fn point(r: &Row, rho_ex: f64) -> PathwayPoint {
     PathwayPoint {
         dv: r.dv,
         direction: r.direction.clone(),
@@ -178,7 +178,7 @@ fn point(r: &Row, rho_ex: f64) -> PathwayPoint {
     }
 }
 
-fn run_summary(run: &RunData, label: &str, rows: &[Row]) -> Result<RunSummary> {
+pub(crate) fn run_summary(run: &RunData, label: &str, rows: &[Row]) -> Result<RunSummary> {
     let rho = if run.info.rho_ex > 0.0 {
         run.info.rho_ex
     } else {
@@ -211,7 +211,7 @@ fn run_summary(run: &RunData, label: &str, rows: &[Row]) -> Result<RunSummary> {
     })
 }
 
-fn inset_summary(s: &ShapeData, colpi: bool) -> InsetSummary {
+pub(crate) fn inset_summary(s: &ShapeData, colpi: bool) -> InsetSummary {
     let d = &s.descriptors;
     let (_, (h_min, h_max)) = curvature_colors(&d.curvature.h_r0);
     InsetSummary {
@@ -230,7 +230,7 @@ fn inset_summary(s: &ShapeData, colpi: bool) -> InsetSummary {
 }
 
 /// "n = 3 colpi, A_ap/A₀ = 1/3" and the like.
-fn apertures_text(spec: &ApertureSpec) -> String {
+pub(crate) fn apertures_text(spec: &ApertureSpec) -> String {
     match spec {
         ApertureSpec::None => "no apertures".to_string(),
         ApertureSpec::Colpi { n, area, psi } => {
@@ -267,7 +267,7 @@ fn fraction(x: f64) -> String {
     format!("{x:.3}")
 }
 
-fn dv_text(dv: f64) -> String {
+pub(crate) fn dv_text(dv: f64) -> String {
     format!("{DV_LABEL} = {dv:.2}")
 }
 
@@ -279,7 +279,7 @@ fn dv_text(dv: f64) -> String {
 /// converged points (if `markers`), and hollow markers (a coloured disc with a white centre,
 /// drawn last so they stand out) on the unconverged ones. Marker-only series hold isolated
 /// points separated by NaN, which [`Panel`] draws as separate one-point runs (dots, no line).
-fn pathway_series(
+pub(crate) fn pathway_series(
     name: &str,
     points: &[(f64, f64, bool)],
     (color, dash, width): (RGBColor, Dash, u32),
@@ -322,7 +322,7 @@ fn pathway_series(
 
 /// One entry of a key row (drawn under the panels, where it cannot hide data).
 #[derive(Clone, Debug)]
-enum KeyItem {
+pub(crate) enum KeyItem {
     /// A 30 px sample of a pathway's line style, and its label.
     Line((RGBColor, Dash, u32), String),
     /// A marker as the panels draw it (filled: converged step; hollow: unconverged).
@@ -339,7 +339,7 @@ enum KeyItem {
 const KEY_LINE: i32 = 30;
 
 /// The key items that explain the markers: a filled and, if any, a hollow one.
-fn marker_key(color: RGBColor, unconverged: usize, steps: usize) -> Vec<KeyItem> {
+pub(crate) fn marker_key(color: RGBColor, unconverged: usize, steps: usize) -> Vec<KeyItem> {
     let mut items = vec![KeyItem::Marker {
         color,
         hollow: false,
@@ -361,7 +361,7 @@ fn marker_key(color: RGBColor, unconverged: usize, steps: usize) -> Vec<KeyItem>
 /// items to a row as fit (an item wider than the area gets a row of its own). A new row is
 /// also started at every `KeyItem::Text` following a `KeyItem::Line` (line samples form their
 /// own row). Returns the height used.
-fn draw_key<DB: DrawingBackend>(
+pub(crate) fn draw_key<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     items: &[KeyItem],
     fs: u32,
@@ -453,7 +453,7 @@ fn draw_key<DB: DrawingBackend>(
 // ------------------------------------------------------------------------------------------
 
 /// Draw one line of text centred horizontally on `x` with its top at `y`.
-fn text<DB: DrawingBackend>(
+pub(crate) fn text<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     s: &str,
     (x, y): (i32, i32),
@@ -474,7 +474,7 @@ fn text<DB: DrawingBackend>(
 
 /// Common scale of 3D insets: the largest distance of a vertex from its shape's bounding-box
 /// centre, over all shapes.
-fn common_radius(shapes: &[ShapeData]) -> f64 {
+pub(crate) fn common_radius(shapes: &[ShapeData]) -> f64 {
     shapes
         .iter()
         .map(|s| {
@@ -494,7 +494,7 @@ fn common_radius(shapes: &[ShapeData]) -> f64 {
 }
 
 /// Common half-width of the section windows: the largest extent over all shapes, plus 5 %.
-fn common_half_window(shapes: &[ShapeData]) -> f64 {
+pub(crate) fn common_half_window(shapes: &[ShapeData]) -> f64 {
     let e = shapes
         .iter()
         .map(|s| section_extent(&s.descriptors))
@@ -507,7 +507,7 @@ fn common_half_window(shapes: &[ShapeData]) -> f64 {
 }
 
 /// Label of an inset column: the volume, and "(not converged)" in red if its step did not.
-fn inset_label(s: &ShapeData) -> (String, RGBColor) {
+pub(crate) fn inset_label(s: &ShapeData) -> (String, RGBColor) {
     match s.saved.converged {
         Some(false) => (format!("{} (not converged)", dv_text(s.saved.dv)), WARN),
         _ => (dv_text(s.saved.dv), BLACK),
@@ -516,7 +516,7 @@ fn inset_label(s: &ShapeData) -> (String, RGBColor) {
 
 /// The view of the 3D insets: from the side of the first aperture's centre line, turned by
 /// 30 degrees so that the neighbouring aperture shows too, slightly from above, in perspective.
-fn inset_view(run: &RunData, center: [f64; 3], radius: f64) -> View {
+pub(crate) fn inset_view(run: &RunData, center: [f64; 3], radius: f64) -> View {
     let az = match run.layout() {
         Ok(Some(l)) => l.centre(0).to_degrees() + 30.0,
         _ => -60.0,
@@ -772,7 +772,7 @@ pub fn fig2(run_dir: &Path, out_stem: &Path) -> Result<FigureOutput> {
     Ok(out)
 }
 
-fn write_provenance<T: Serialize>(
+pub(crate) fn write_provenance<T: Serialize>(
     name: &str,
     inputs: &[PathBuf],
     summary: &T,
@@ -1303,7 +1303,7 @@ pub(crate) mod tests {
 
     /// Numbers in a summary rounded to 6 significant digits, so snapshots do not depend on the
     /// last bits of the platform's floating point.
-    fn rounded(v: serde_json::Value) -> serde_json::Value {
+    pub(crate) fn rounded(v: serde_json::Value) -> serde_json::Value {
         use serde_json::Value;
         match v {
             Value::Number(n) if !(n.is_i64() || n.is_u64()) => {
@@ -1320,13 +1320,13 @@ pub(crate) mod tests {
     }
 
     /// Also write a figure drawn by a test to `$POLLEN_RENDER_OUT`, for looking at.
-    fn maybe_write<F: Draw>(name: &str, size: (u32, u32), fig: &F) {
+    pub(crate) fn maybe_write<F: Draw>(name: &str, size: (u32, u32), fig: &F) {
         if let Some(dir) = std::env::var_os("POLLEN_RENDER_OUT") {
             write_figure(&PathBuf::from(dir).join(name), size, fig).expect("figure written");
         }
     }
 
-    fn summary_text<T: Serialize>(s: &T) -> String {
+    pub(crate) fn summary_text<T: Serialize>(s: &T) -> String {
         serde_json::to_string_pretty(&rounded(serde_json::to_value(s).expect("json")))
             .expect("json text")
     }
