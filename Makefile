@@ -24,7 +24,7 @@ FIG := figures
 MESH_R2 := $(R2)
 endif
 
-FIGURES := $(FIG)/mesh.png $(FIG)/fig2.png $(FIG)/fig5.png $(FIG)/s-strain.png
+FIGURES := $(FIG)/mesh.png $(FIG)/fig2.png $(FIG)/fig5.png $(FIG)/s-strain.png $(FIG)/s-area.png
 
 .PHONY: figures quick test check bench stages convergence area aperture-shape
 
@@ -65,6 +65,13 @@ $(FIG)/fig5.png: $(DATA)/tricolpate/.done
 $(FIG)/s-strain.png: $(DATA)/tricolpate/.done
 	@mkdir -p $(FIG)
 	$(BIN) figure-s-strain --run $(DATA)/tricolpate/g10000_f0.01 --dv 0.16,0.35 --out $(FIG)/s-strain
+
+# SI aperture-area series: A_ap/A0 = 0.25 and 0.41 (area stage) with the 1/3 pathway of Fig. 2,
+# beside the SI's ellipsoid estimate of the closed grain.
+$(FIG)/s-area.png: $(DATA)/area/.done $(DATA)/tricolpate/.done
+	@mkdir -p $(FIG)
+	$(BIN) figure-s-area --run $(DATA)/area/a0.25 --run $(DATA)/tricolpate/g7000_f0.01 \
+		--run $(DATA)/area/a0.41 --out $(FIG)/s-area
 
 # Data stages whose figures are still to come.
 convergence: $(DATA)/convergence/.done

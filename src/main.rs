@@ -101,6 +101,14 @@ enum Cmd {
         #[arg(long)]
         out: PathBuf,
     },
+    /// Draw the SI aperture-area figure (pathways, closure against the ellipsoid estimate).
+    FigureSArea {
+        /// Run directories (colpi), e.g. A_ap/A0 = 0.25, 1/3, 0.41.
+        #[arg(long, required = true)]
+        run: Vec<PathBuf>,
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Run a pipeline stage: every fold of a scene file, skipping up-to-date runs.
     Run {
         /// Scene file (pipeline/*.toml).
@@ -475,6 +483,11 @@ fn run(cli: Cli) -> Result<()> {
         }
         Cmd::FigureSStrain { run, dv, out } => {
             let fig = pollen::render::strain_fig::strain_figure(&run, &dv, &out)?;
+            println!("{}", fig.svg_path.display());
+        }
+        Cmd::FigureSArea { run, out } => {
+            let runs: Vec<&std::path::Path> = run.iter().map(|p| p.as_path()).collect();
+            let fig = pollen::render::area_fig::area_figure(&runs, &out)?;
             println!("{}", fig.svg_path.display());
         }
         Cmd::Accuracy(a) => accuracy(a, cli.quiet)?,

@@ -281,6 +281,53 @@ pub fn section_extent(d: &Descriptors) -> f64 {
         .fold(0.0, f64::max)
 }
 
+/// One 3D inset of a row of shapes: the label over it (and its colour), the shape, and the
+/// view (fix its centre and radius to draw a row at one scale).
+pub struct RowInset<'a> {
+    pub label: String,
+    pub label_color: RGBColor,
+    pub shape: &'a crate::render::run_data::ShapeData,
+    pub view: View,
+}
+
+/// A row of 3D insets coloured by mean curvature (each over its own range, with its colour
+/// key under it), in equal columns of `area`, bounding boxes drawn.
+pub fn draw_curvature_row<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    insets: &[RowInset],
+    font_size: u32,
+) -> Result<()> {
+    ensure_font();
+    let fs = font_size;
+    let label_h = fs + 8;
+    let key_h = fs + 8;
+    for (cell, inset) in area
+        .split_evenly((1, insets.len().max(1)))
+        .iter()
+        .zip(insets)
+    {
+        let (cw, ch) = cell.dim_in_pixel();
+        let style = TextStyle::from((FONT, fs).into_font())
+            .color(&inset.label_color)
+            .pos(Pos::new(HPos::Center, VPos::Top));
+        cell.draw(&Text::new(inset.label.clone(), (cw as i32 / 2, 2), style))
+            .map_err(drawing_error("inset label"))?;
+        let (_, rest) = cell.split_vertically(label_h);
+        let (shape_area, key_area) = rest.split_vertically(ch.saturating_sub(label_h + key_h));
+        let d = &inset.shape.descriptors;
+        let (colors, range) = curvature_colors(&d.curvature.h_r0);
+        ShapeInset {
+            mesh: &inset.shape.mesh,
+            vertex_colors: &colors,
+            bbox: Some(&d.bbox),
+            view: inset.view,
+        }
+        .draw(&shape_area)?;
+        draw_range_key(&key_area, "H R₀", range, fs.saturating_sub(2).max(8))?;
+    }
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
