@@ -24,7 +24,7 @@ FIG := figures
 MESH_R2 := $(R2)
 endif
 
-FIGURES := $(FIG)/mesh.png $(FIG)/fig2.png $(FIG)/fig5.png $(FIG)/s-strain.png $(FIG)/s-area.png
+FIGURES := $(FIG)/mesh.png $(FIG)/fig2.png $(FIG)/fig5.png $(FIG)/s-strain.png $(FIG)/s-area.png $(FIG)/s-aperture-shape.png
 
 .PHONY: figures quick test check bench stages convergence area aperture-shape
 
@@ -73,7 +73,14 @@ $(FIG)/s-area.png: $(DATA)/area/.done $(DATA)/tricolpate/.done
 	$(BIN) figure-s-area --run $(DATA)/area/a0.25 --run $(DATA)/tricolpate/g7000_f0.01 \
 		--run $(DATA)/area/a0.41 --out $(FIG)/s-area
 
-# Data stages whose figures are still to come.
+# SI aperture-shape series: Psi from the colpus to the pore.
+$(FIG)/s-aperture-shape.png: $(DATA)/aperture_shape/.done
+	@mkdir -p $(FIG)
+	$(BIN) figure-s-aperture-shape --run $(DATA)/aperture_shape/psi_inf \
+		--run $(DATA)/aperture_shape/psi4 --run $(DATA)/aperture_shape/psi2 \
+		--run $(DATA)/aperture_shape/psi1 --out $(FIG)/s-aperture-shape
+
+# Data stages by name (make area, ...).
 convergence: $(DATA)/convergence/.done
 area: $(DATA)/area/.done
 aperture-shape: $(DATA)/aperture_shape/.done

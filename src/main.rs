@@ -109,6 +109,14 @@ enum Cmd {
         #[arg(long)]
         out: PathBuf,
     },
+    /// Draw the SI aperture-shape figure (Psi from colpus to pore: grains, sections, shapes).
+    FigureSApertureShape {
+        /// Run directories, colpus first.
+        #[arg(long, required = true)]
+        run: Vec<PathBuf>,
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Run a pipeline stage: every fold of a scene file, skipping up-to-date runs.
     Run {
         /// Scene file (pipeline/*.toml).
@@ -488,6 +496,11 @@ fn run(cli: Cli) -> Result<()> {
         Cmd::FigureSArea { run, out } => {
             let runs: Vec<&std::path::Path> = run.iter().map(|p| p.as_path()).collect();
             let fig = pollen::render::area_fig::area_figure(&runs, &out)?;
+            println!("{}", fig.svg_path.display());
+        }
+        Cmd::FigureSApertureShape { run, out } => {
+            let runs: Vec<&std::path::Path> = run.iter().map(|p| p.as_path()).collect();
+            let fig = pollen::render::aperture_shape_fig::aperture_shape_figure(&runs, &out)?;
             println!("{}", fig.svg_path.display());
         }
         Cmd::Accuracy(a) => accuracy(a, cli.quiet)?,

@@ -18,6 +18,7 @@
 //! - [`run_data`]: a `fold` run directory read back (pathway rows, saved shapes analysed).
 //! - [`insets`]: 3D shapes coloured by mean curvature in their bounding boxes, colour keys,
 //!   equatorial band sections.
+//! - [`aperture_shape_fig`]: the SI aperture-shape series (Psi from colpus to pore).
 //! - [`area_fig`]: the SI aperture-area series with the ellipsoid estimate of the closed grain.
 //! - [`strain_fig`]: the SI strain map (edges coloured by (l - l0)/l0, two viewpoints).
 //! - [`pathway_figs`]: the paper's Fig. 2 (one pathway with shape insets) and Fig. 5 (three
@@ -28,6 +29,7 @@
 //! [`Error::Io`].
 
 pub mod accuracy_fig;
+pub mod aperture_shape_fig;
 pub mod area_fig;
 pub mod colorbar;
 pub mod colormap;
