@@ -258,11 +258,19 @@ impl Scene {
             apertures
                 .build()
                 .map_err(|e| err(format!("run '{name}': {e}")))?;
+            // A run's own mesh size (convergence studies), scaled like the scene's in quick mode.
+            let run_r2 = match r.r2.or(d.r2) {
+                Some(x) if !(x.is_finite() && x > 0.0) => {
+                    return Err(err(format!("run '{name}': r2 = {x} must be positive")))
+                }
+                Some(x) => x * r2 / self.mesh.r2,
+                None => r2,
+            };
             let spec = FoldSpec {
                 apertures,
                 material,
                 mesh: MeshInput::Sphere {
-                    r2,
+                    r2: run_r2,
                     seed: self.mesh.seed,
                 },
                 pathway: PathwayOptions {
@@ -366,6 +374,20 @@ area = 0.25
         );
         assert!(matches!(quick[0].1.mesh, MeshInput::Sphere { r2, .. } if r2 == 20.0));
         assert_eq!(full[1].0, "f0.01_g1000");
+        // A run's own r2 is used, and scaled by quick.r2 / mesh.r2 in quick mode.
+        let sized: Scene =
+            toml::from_str(&text.replace("name = \"a\"", "name = \"a\"\nr2 = 1044.6")).unwrap();
+        let f = sized
+            .resolve(Path::new("t.toml"), false, Path::new("d"))
+            .unwrap();
+        assert!(matches!(f[0].1.mesh, MeshInput::Sphere { r2, .. } if r2 == 1044.6));
+        assert!(matches!(f[1].1.mesh, MeshInput::Sphere { r2, .. } if r2 == 592.4));
+        let q = sized
+            .resolve(Path::new("t.toml"), true, Path::new("d"))
+            .unwrap();
+        assert!(
+            matches!(q[0].1.mesh, MeshInput::Sphere { r2, .. } if (r2 - 1044.6 * 20.0 / 592.4).abs() < 1e-9)
+        );
         assert_ne!(stamp(&full[0].1), stamp(&quick[0].1));
         assert_eq!(stamp(&full[0].1), stamp(&full[0].1));
     }
