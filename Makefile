@@ -24,7 +24,8 @@ FIG := figures
 MESH_R2 := $(R2)
 endif
 
-FIGURES := $(FIG)/mesh.png $(FIG)/fig2.png $(FIG)/fig5.png $(FIG)/s-strain.png $(FIG)/s-area.png $(FIG)/s-aperture-shape.png
+FIGURES := $(FIG)/mesh.png $(FIG)/fig2.png $(FIG)/fig5.png $(FIG)/s-strain.png $(FIG)/s-area.png $(FIG)/s-aperture-shape.png \
+	$(FIG)/s-convergence.png
 
 .PHONY: figures quick test check bench stages convergence area aperture-shape
 
@@ -79,6 +80,13 @@ $(FIG)/s-aperture-shape.png: $(DATA)/aperture_shape/.done
 	$(BIN) figure-s-aperture-shape --run $(DATA)/aperture_shape/psi_inf \
 		--run $(DATA)/aperture_shape/psi4 --run $(DATA)/aperture_shape/psi2 \
 		--run $(DATA)/aperture_shape/psi1 --out $(FIG)/s-aperture-shape
+
+# SI mesh convergence: the gamma = 7000, f = 0.1 pathway on four meshes (a C3-symmetric branch is
+# drawn from a sibling run directory <run>_c3 when one exists).
+$(FIG)/s-convergence.png: $(DATA)/convergence/.done
+	@mkdir -p $(FIG)
+	$(BIN) figure-s-convergence --run $(DATA)/convergence/r422.3 --run $(DATA)/convergence/r532.3 \
+		--run $(DATA)/convergence/r592.4 --run $(DATA)/convergence/r1044.6 --out $(FIG)/s-convergence
 
 # Data stages by name (make area, ...).
 convergence: $(DATA)/convergence/.done

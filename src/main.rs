@@ -117,6 +117,14 @@ enum Cmd {
         #[arg(long)]
         out: PathBuf,
     },
+    /// Draw the SI convergence figure (energies on several meshes, C3 branch, sections at 0.35).
+    FigureSConvergence {
+        /// Run directories, coarsest mesh first; a sibling DIR_c3 holds a C3-symmetric branch.
+        #[arg(long, required = true)]
+        run: Vec<PathBuf>,
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Run a pipeline stage: every fold of a scene file, skipping up-to-date runs.
     Run {
         /// Scene file (pipeline/*.toml).
@@ -501,6 +509,11 @@ fn run(cli: Cli) -> Result<()> {
         Cmd::FigureSApertureShape { run, out } => {
             let runs: Vec<&std::path::Path> = run.iter().map(|p| p.as_path()).collect();
             let fig = pollen::render::aperture_shape_fig::aperture_shape_figure(&runs, &out)?;
+            println!("{}", fig.svg_path.display());
+        }
+        Cmd::FigureSConvergence { run, out } => {
+            let runs: Vec<&std::path::Path> = run.iter().map(|p| p.as_path()).collect();
+            let fig = pollen::render::convergence_fig::convergence_figure(&runs, &out)?;
             println!("{}", fig.svg_path.display());
         }
         Cmd::Accuracy(a) => accuracy(a, cli.quiet)?,

@@ -19,6 +19,7 @@
 //! - [`insets`]: 3D shapes coloured by mean curvature in their bounding boxes, colour keys,
 //!   equatorial band sections.
 //! - [`aperture_shape_fig`]: the SI aperture-shape series (Psi from colpus to pore).
+//! - [`convergence_fig`]: the SI mesh-convergence figure (energies, C3 branch, sections).
 //! - [`area_fig`]: the SI aperture-area series with the ellipsoid estimate of the closed grain.
 //! - [`strain_fig`]: the SI strain map (edges coloured by (l - l0)/l0, two viewpoints).
 //! - [`pathway_figs`]: the paper's Fig. 2 (one pathway with shape insets) and Fig. 5 (three
@@ -33,6 +34,7 @@ pub mod aperture_shape_fig;
 pub mod area_fig;
 pub mod colorbar;
 pub mod colormap;
+pub mod convergence_fig;
 pub mod figure;
 pub mod font;
 pub mod insets;

@@ -1,0 +1,396 @@
+//! The SI convergence figure (`s-convergence`): the gamma = 7000, f = 0.1 tricolpate pathway on
+//! the paper's four meshes ((R0/a)^2 = 422.3, 532.3, 592.4, 1044.6). Top row: the energy of the
+//! minimum-energy pathway against Delta V/V0 on each mesh (full line), with the volume where
+//! the shape analysis sees C3 symmetry break as a thin vertical line, and the C3-symmetric
+//! branch as a dashed grey line where one was computed. Bottom row: the equatorial
+//! cross-sections at Delta V/V0 = 0.35 (apertures red, exine black) with their energies and the
+//! paper's (28.8, 28.3, 28.2, 28.0).
+//!
+//! The C3 branch of a run directory `D` is looked for in its sibling `D_c3` (a pathway seeded
+//! with the symmetric f = 0.01 shape, see the SI's "Convergence" section). A missing branch is
+//! not an error: the panel says so and the summary records it, so the figure can be drawn
+//! before the seeded runs exist.
+
+use super::figure::{write_figure, Draw, FigureOutput};
+use super::font::ensure_font;
+use super::insets::band_section;
+use super::pathway_figs::{
+    common_half_window, draw_key, inset_label, marker_key, pathway_series, run_summary, text,
+    write_provenance, Curve, KeyItem, RunSummary, DV_LABEL, WARN,
+};
+use super::plot::{draw_grid, Dash, Panel, TickFormat, VLine};
+use super::run_data::{RunData, ShapeData};
+use super::section::draw_section;
+use crate::error::{Error, Result};
+use crate::rundir::{MeshSource, Row};
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// Default size of the figure in pixels.
+pub const CONVERGENCE_FIG_SIZE: (u32, u32) = (1700, 900);
+
+/// The volume of the bottom row (the paper's).
+pub const SECTION_DV: f64 = 0.35;
+
+/// The paper's energies E/rho_ex at Delta V/V0 = 0.35, `((R0/a)^2, energy)`.
+pub const PAPER_ENERGY_035: [(f64, f64); 4] =
+    [(422.3, 28.8), (532.3, 28.3), (592.4, 28.2), (1044.6, 28.0)];
+
+/// Suffix of the sibling run directory holding a run's C3-symmetric branch.
+pub const C3_SUFFIX: &str = "_c3";
+
+/// Colour of the C3-symmetric branch (the paper's dashed grey).
+const C3_COLOR: RGBColor = RGBColor(140, 140, 140);
+
+/// Colour of the minimum-energy pathways.
+const PATH_COLOR: RGBColor = RGBColor(0xD5, 0x5E, 0x00);
+
+/// The C3 branch of one mesh, or why there is none.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct C3Branch {
+    /// The directory looked for (last component).
+    pub run: String,
+    pub present: bool,
+    /// Its energy at 0.35 (if present and solved there).
+    pub energy_035: Option<f64>,
+    pub steps: usize,
+}
+
+/// One mesh as summarised.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ConvergenceMesh {
+    pub run: RunSummary,
+    /// The (R0/a)^2 the run asked for and the mesh's own, and its faces.
+    pub r2_requested: Option<f64>,
+    pub faces: usize,
+    /// E/rho_ex on the pathway at 0.35 (`None`: the run did not reach it).
+    pub energy_035: Option<f64>,
+    /// The paper's energy at 0.35 for this mesh (matched by the requested r2).
+    pub paper_energy_035: Option<f64>,
+    /// Where C3 symmetry breaks on the forward sweep (run.json; `None`: it does not).
+    pub symmetry_breaking_dv: Option<f64>,
+    pub c3: C3Branch,
+    /// The section drawn: its saved shape's volume, band vertices (aperture, exine).
+    pub section_dv: Option<f64>,
+    pub band_aperture: Option<usize>,
+    pub band_exine: Option<usize>,
+}
+
+/// The numbers of the figure.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ConvergenceSummary {
+    pub figure: String,
+    pub meshes: Vec<ConvergenceMesh>,
+}
+
+/// One mesh with what is drawn from it.
+#[derive(Clone, Debug)]
+pub struct ConvergenceColumn {
+    pub run: RunData,
+    pub rows: Vec<Row>,
+    pub c3_rows: Option<Vec<Row>>,
+    pub section: Option<ShapeData>,
+}
+
+/// The figure read from run directories.
+#[derive(Clone, Debug)]
+pub struct ConvergenceFig {
+    pub columns: Vec<ConvergenceColumn>,
+    pub summary: ConvergenceSummary,
+    pub font_size: u32,
+}
+
+fn energy_at(rows: &[Row], dv: f64, rho: f64) -> Option<f64> {
+    rows.iter()
+        .find(|r| (r.dv - dv).abs() < 1e-9)
+        .map(|r| r.energy / rho)
+}
+
+/// `dir` with [`C3_SUFFIX`] appended to its last component.
+pub fn c3_dir(dir: &Path) -> PathBuf {
+    let mut name = dir.file_name().unwrap_or_default().to_os_string();
+    name.push(C3_SUFFIX);
+    dir.with_file_name(name)
+}
+
+impl ConvergenceFig {
+    /// Read the runs (coarsest mesh first), their C3 siblings where present, and the saved
+    /// shape nearest 0.35 of each (within 0.01).
+    pub fn read(run_dirs: &[&Path]) -> Result<ConvergenceFig> {
+        if run_dirs.is_empty() {
+            return Err(Error::param(
+                "s-convergence runs",
+                0,
+                "need at least one run directory",
+            ));
+        }
+        let mut columns = Vec::new();
+        let mut meshes = Vec::new();
+        for dir in run_dirs {
+            let run = RunData::read(dir)?;
+            let rho = if run.info.rho_ex > 0.0 {
+                run.info.rho_ex
+            } else {
+                1.0
+            };
+            let rows: Vec<Row> = run.pathway().into_iter().cloned().collect();
+            let c3_path = c3_dir(dir);
+            let c3 = if c3_path.join("run.json").is_file() {
+                let c = RunData::read(&c3_path)?;
+                Some(c.pathway().into_iter().cloned().collect::<Vec<Row>>())
+            } else {
+                None
+            };
+            let saved = run.saved_shapes()?;
+            let near = saved
+                .iter()
+                .filter(|s| (s.dv - SECTION_DV).abs() <= 0.01 + 1e-9)
+                .min_by(|a, b| {
+                    (a.dv - SECTION_DV)
+                        .abs()
+                        .total_cmp(&(b.dv - SECTION_DV).abs())
+                })
+                .cloned();
+            let section = match near {
+                Some(s) => run.shapes(&[s])?.pop(),
+                None => None,
+            };
+            let r2_requested = match &run.info.mesh {
+                MeshSource::Sphere { r2, .. } => Some(*r2),
+                MeshSource::File { .. } => None,
+            };
+            let paper = r2_requested.and_then(|r2| {
+                PAPER_ENERGY_035
+                    .iter()
+                    .find(|p| (p.0 - r2).abs() < 0.05)
+                    .map(|p| p.1)
+            });
+            let label = format!("(R₀/a)² = {:.1}", run.info.mesh_stats.r2);
+            meshes.push(ConvergenceMesh {
+                run: run_summary(&run, &label, &rows)?,
+                r2_requested,
+                faces: run.info.mesh_stats.faces,
+                energy_035: energy_at(&rows, SECTION_DV, rho),
+                paper_energy_035: paper,
+                symmetry_breaking_dv: run.info.symmetry_breaking_dv,
+                c3: C3Branch {
+                    run: c3_path
+                        .file_name()
+                        .map(|n| n.to_string_lossy().into_owned())
+                        .unwrap_or_default(),
+                    present: c3.is_some(),
+                    energy_035: c3.as_ref().and_then(|r| energy_at(r, SECTION_DV, rho)),
+                    steps: c3.as_ref().map_or(0, Vec::len),
+                },
+                section_dv: section.as_ref().map(|s| s.saved.dv),
+                band_aperture: section.as_ref().map(|s| s.descriptors.band.n_aperture),
+                band_exine: section.as_ref().map(|s| s.descriptors.band.n_exine),
+            });
+            columns.push(ConvergenceColumn {
+                run,
+                rows,
+                c3_rows: c3,
+                section,
+            });
+        }
+        Ok(ConvergenceFig {
+            columns,
+            summary: ConvergenceSummary {
+                figure: "s-convergence".into(),
+                meshes,
+            },
+            font_size: 15,
+        })
+    }
+
+    /// One energy panel per mesh, on a common energy axis.
+    pub fn panels(&self) -> Vec<Panel> {
+        let mut panels: Vec<Panel> = self
+            .columns
+            .iter()
+            .zip(&self.summary.meshes)
+            .map(|(c, m)| {
+                let rho = if c.run.info.rho_ex > 0.0 {
+                    c.run.info.rho_ex
+                } else {
+                    1.0
+                };
+                let curve = |rows: &[Row]| -> Curve {
+                    rows.iter()
+                        .map(|r| (r.dv, r.energy / rho, r.converged))
+                        .collect()
+                };
+                let mut p = Panel::new(DV_LABEL, "E / ρ_ex")
+                    .title(m.run.label.clone())
+                    .legend(None);
+                if let Some(c3) = &c.c3_rows {
+                    for s in pathway_series("", &curve(c3), (C3_COLOR, Dash::Dashed, 2), false) {
+                        p = p.series(s);
+                    }
+                } else {
+                    p = p.note("no C3-symmetric branch computed");
+                }
+                for s in pathway_series("", &curve(&c.rows), (PATH_COLOR, Dash::Solid, 2), false) {
+                    p = p.series(s);
+                }
+                if let Some(dv) = m.symmetry_breaking_dv {
+                    p = p.vline(
+                        VLine::new(dv)
+                            .color(RGBColor(60, 60, 60))
+                            .dash(Dash::Solid)
+                            .width(1),
+                    );
+                    p = p.note(format!("C3 breaks at ΔV/V₀ = {dv:.3}"));
+                }
+                p.font_size = self.font_size;
+                p.x_ticks = TickFormat::Fixed(2);
+                p
+            })
+            .collect();
+        // One energy range for every panel, so the curves compare across meshes.
+        let ranges: Vec<(f64, f64)> = panels
+            .iter()
+            .filter_map(|p| p.ranges().ok().map(|r| r.1))
+            .collect();
+        if let (Some(lo), Some(hi)) = (
+            ranges.iter().map(|r| r.0).reduce(f64::min),
+            ranges.iter().map(|r| r.1).reduce(f64::max),
+        ) {
+            for p in &mut panels {
+                p.y_range = Some((lo, hi));
+            }
+        }
+        panels
+    }
+
+    fn key(&self) -> Vec<KeyItem> {
+        let steps: usize = self.columns.iter().map(|c| c.rows.len()).sum();
+        let unconverged: usize = self
+            .columns
+            .iter()
+            .map(|c| c.rows.iter().filter(|r| !r.converged).count())
+            .sum();
+        let mut items = vec![
+            KeyItem::Line(
+                (PATH_COLOR, Dash::Solid, 2),
+                "minimum-energy pathway".into(),
+            ),
+            KeyItem::Line((C3_COLOR, Dash::Dashed, 2), "C3-symmetric branch".into()),
+        ];
+        // No filled markers on these curves: only the unconverged steps are marked (hollow).
+        items.extend(
+            marker_key(PATH_COLOR, unconverged, steps)
+                .into_iter()
+                .skip(1),
+        );
+        items.push(KeyItem::Text(
+            "thin vertical line: where the shape analysis sees C3 symmetry break".into(),
+        ));
+        items
+    }
+}
+
+fn section_label(m: &ConvergenceMesh) -> String {
+    let ours = m
+        .energy_035
+        .map(|e| format!("E/ρ_ex = {e:.1}"))
+        .unwrap_or_else(|| "not reached".into());
+    match m.paper_energy_035 {
+        Some(p) => format!("{ours} (paper {p:.1})"),
+        None => ours,
+    }
+}
+
+impl Draw for ConvergenceFig {
+    fn draw<DB: DrawingBackend>(&self, area: &DrawingArea<DB, Shift>) -> Result<()> {
+        ensure_font();
+        let fs = self.font_size;
+        let (w, _) = area.dim_in_pixel();
+        let header = format!(
+            "mesh convergence: {}, n = 3 colpi, A_ap/A₀ = 1/3; energies and sections at \
+             ΔV/V₀ = {SECTION_DV:.2} on {} meshes",
+            self.columns[0].run.label(),
+            self.columns.len()
+        );
+        text(area, &header, (w as i32 / 2, 6), fs + 2, BLACK, false)?;
+        let body = area.margin(fs as i32 + 14, 4, 6, 6);
+        let (_, bh) = body.dim_in_pixel();
+        let (plots, rest) = body.split_vertically(bh * 52 / 100);
+        let n = self.columns.len();
+        draw_grid(&plots, n, &self.panels(), true)?;
+        let used = draw_key(&rest, &self.key(), fs)?;
+        let rest = rest.margin(used as i32 + 4, 0, 0, 0);
+        let shapes: Vec<ShapeData> = self
+            .columns
+            .iter()
+            .filter_map(|c| c.section.clone())
+            .collect();
+        let half = common_half_window(&shapes);
+        for ((cell, c), m) in rest
+            .split_evenly((1, n))
+            .iter()
+            .zip(&self.columns)
+            .zip(&self.summary.meshes)
+        {
+            let (cw, _) = cell.dim_in_pixel();
+            let Some(s) = &c.section else {
+                text(
+                    cell,
+                    &format!("{}: no saved shape at ΔV/V₀ = {SECTION_DV:.2}", m.run.label),
+                    (cw as i32 / 2, 2),
+                    fs,
+                    WARN,
+                    false,
+                )?;
+                continue;
+            };
+            let (label, color) = inset_label(s);
+            text(
+                cell,
+                &format!("{}: {label}", m.run.label),
+                (cw as i32 / 2, 0),
+                fs,
+                color,
+                true,
+            )?;
+            text(
+                cell,
+                &section_label(m),
+                (cw as i32 / 2, fs as i32 + 6),
+                fs,
+                BLACK,
+                false,
+            )?;
+            let mut sec = band_section(&s.descriptors, true).window([0.0, 0.0], half);
+            sec.font_size = fs;
+            draw_section(&cell.margin(2 * fs as i32 + 12, 0, 0, 0), &sec)?;
+        }
+        Ok(())
+    }
+}
+
+/// Draw the figure from `run_dirs` (coarsest mesh first) at [`CONVERGENCE_FIG_SIZE`] and write
+/// `<out_stem>.svg`, `.png` and the sidecar `.json` (parameters: the
+/// [`ConvergenceSummary`], including which C3 branches were missing).
+pub fn convergence_figure(run_dirs: &[&Path], out_stem: &Path) -> Result<FigureOutput> {
+    let fig = ConvergenceFig::read(run_dirs)?;
+    let out = write_figure(out_stem, CONVERGENCE_FIG_SIZE, &fig)?;
+    let mut inputs: Vec<PathBuf> = Vec::new();
+    for (c, dir) in fig.columns.iter().zip(run_dirs) {
+        inputs.push(dir.join("run.json"));
+        inputs.push(dir.join("pathway.csv"));
+        if c.c3_rows.is_some() {
+            let d = c3_dir(dir);
+            inputs.push(d.join("run.json"));
+            inputs.push(d.join("pathway.csv"));
+        }
+        if let Some(s) = &c.section {
+            inputs.push(dir.join("rest.ply"));
+            inputs.push(s.saved.path.clone());
+        }
+    }
+    write_provenance("s-convergence", &inputs, &fig.summary, &out, out_stem)?;
+    Ok(out)
+}
