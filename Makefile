@@ -27,7 +27,7 @@ endif
 FIGURES := $(FIG)/mesh.png $(FIG)/fig2.png $(FIG)/fig5.png $(FIG)/s-strain.png $(FIG)/s-area.png $(FIG)/s-aperture-shape.png \
 	$(FIG)/s-convergence.png
 
-.PHONY: figures quick test check bench stages convergence area aperture-shape
+.PHONY: figures quick test check bench stages convergence area aperture-shape fixtures
 
 figures: $(FIGURES)
 
@@ -94,6 +94,12 @@ area: $(DATA)/area/.done
 aperture-shape: $(DATA)/aperture_shape/.done
 $(DATA)/%/.done: pipeline/%.toml $(BIN)
 	$(BIN) $(QUIET) run $< $(MODE) --data $(DATA)
+
+# The committed run directories of the figure snapshot tests (tests/fixtures, see
+# src/render/fixtures.rs): regenerate after a change to the run-directory format, then review
+# the snapshot diffs (cargo insta review, or INSTA_UPDATE=always make test).
+fixtures:
+	$(CARGO) test --lib render::fixtures::tests::regenerate_fixtures -- --ignored --nocapture
 
 check:
 	$(CARGO) fmt --all -- --check

@@ -344,3 +344,30 @@ pub fn aperture_shape_figure(run_dirs: &[&Path], out_stem: &Path) -> Result<Figu
     write_provenance("s-aperture-shape", &inputs, &fig.summary, &out, out_stem)?;
     Ok(out)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::render::fixtures::{fixture, snapshot};
+
+    #[test]
+    fn aperture_shape_figure_of_the_fixture_runs() {
+        let dirs: Vec<PathBuf> = ["psi_inf", "psi4", "psi2", "psi1"]
+            .iter()
+            .map(|r| fixture("aperture_shape", r))
+            .collect();
+        let runs: Vec<&Path> = dirs.iter().map(PathBuf::as_path).collect();
+        let mut fig = ApertureShapeFig::read(&runs).expect("aperture-shape figure");
+        fig.font_size = 10;
+        let s = &fig.summary;
+        assert_eq!(s.runs[0].psi, None);
+        assert_eq!(s.runs[3].psi, Some(1.0));
+        // Same phi_c, smaller Psi: less aperture area (SI Fig. S1).
+        for w in s.runs.windows(2) {
+            assert!(w[1].area_mesh < w[0].area_mesh, "{:?}", s.runs);
+        }
+        assert!(s.runs.iter().all(|r| r.shape_dv == Some(0.35)));
+        let svg = snapshot("s_aperture_shape", &fig, (750, 700), s);
+        assert!(svg.contains("Ψ = 1 (pore)") && svg.contains("Ψ = ∞ (colpus)"));
+    }
+}

@@ -459,3 +459,39 @@ pub fn area_figure(run_dirs: &[&Path], out_stem: &Path) -> Result<FigureOutput> 
     write_provenance("s-area", &inputs, &fig.summary, &out, out_stem)?;
     Ok(out)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::render::fixtures::{fixture, snapshot};
+
+    #[test]
+    fn area_figure_of_the_fixture_runs() {
+        let dirs = [
+            fixture("area", "a0.25"),
+            fixture("tricolpate", "g7000_f0.01"),
+            fixture("area", "a0.41"),
+        ];
+        let runs: Vec<&Path> = dirs.iter().map(PathBuf::as_path).collect();
+        let mut fig = AreaFig::read(&runs).expect("area figure");
+        fig.font_size = 10;
+        let s = &fig.summary;
+        let phis: Vec<f64> = s.runs.iter().map(|r| r.area_fraction).collect();
+        assert_eq!(phis, vec![0.25, 1.0 / 3.0, 0.41]);
+        for r in &s.runs {
+            assert_eq!(
+                r.estimate,
+                closed_grain(r.area_fraction, 3).expect("estimate")
+            );
+            assert!(r.paper_closure_dv.is_some());
+            // The box is measured where the run closed, or at its end.
+            assert!(r.closure_dv.is_none_or(|c| c == r.box_dv));
+            assert!(r.box_eq_size < 1.0 && r.box_z_size > 1.0, "{r:?}");
+        }
+        // Larger apertures: the estimate closes later.
+        assert!(s.runs[0].estimate.dv_in < s.runs[2].estimate.dv_in);
+        let svg = snapshot("s_area", &fig, (750, 780), s);
+        assert!(svg.contains("estimate φ + φ² − φ³"));
+        assert!(AreaFig::read(&[]).is_err());
+    }
+}

@@ -394,3 +394,64 @@ pub fn convergence_figure(run_dirs: &[&Path], out_stem: &Path) -> Result<FigureO
     write_provenance("s-convergence", &inputs, &fig.summary, &out, out_stem)?;
     Ok(out)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::render::fixtures::{fixture, snapshot};
+
+    fn dirs() -> Vec<PathBuf> {
+        ["r422.3", "r532.3", "r592.4", "r1044.6"]
+            .iter()
+            .map(|r| fixture("convergence", r))
+            .collect()
+    }
+
+    #[test]
+    fn convergence_figure_of_the_fixture_runs() {
+        let dirs = dirs();
+        let runs: Vec<&Path> = dirs.iter().map(PathBuf::as_path).collect();
+        let mut fig = ConvergenceFig::read(&runs).expect("convergence figure");
+        fig.font_size = 10;
+        let s = &fig.summary;
+        // Four different meshes, finer to the right.
+        for w in s.meshes.windows(2) {
+            assert!(w[1].faces > w[0].faces, "{:?}", s.meshes);
+        }
+        for m in &s.meshes {
+            assert!(!m.c3.present && m.c3.run.ends_with("_c3"));
+            assert!(m.energy_035.is_some_and(|e| e > 0.0));
+            assert_eq!(m.section_dv, Some(0.35));
+            // Quick meshes are not the paper's: no paper energy is claimed for them.
+            assert_eq!(m.paper_energy_035, None);
+        }
+        let svg = snapshot("s_convergence", &fig, (850, 460), s);
+        assert!(svg.contains("no C3-symmetric branch computed"));
+    }
+
+    /// A sibling `<run>_c3` is drawn as the dashed branch and recorded.
+    #[test]
+    fn c3_branch_is_read_from_the_sibling_directory() {
+        let tmp = crate::render::pathway_figs::tests::temp_dir("c3");
+        let copy = |from: &Path, to: &Path| {
+            std::fs::create_dir_all(to).expect("dir");
+            for f in ["run.json", "pathway.csv"] {
+                std::fs::copy(from.join(f), to.join(f)).expect("copy");
+            }
+        };
+        let src = &dirs()[0];
+        let run = tmp.join("r422.3");
+        copy(src, &run);
+        copy(src, &c3_dir(&run));
+        let fig = ConvergenceFig::read(&[run.as_path()]).expect("figure");
+        let m = &fig.summary.meshes[0];
+        assert!(m.c3.present);
+        assert_eq!(m.c3.run, "r422.3_c3");
+        assert_eq!(m.c3.energy_035, m.energy_035);
+        assert_eq!(m.section_dv, None, "no shapes were copied");
+        let svg = crate::render::figure::render_svg(&fig, (500, 400)).expect("svg");
+        assert!(!svg.contains("no C3-symmetric branch computed"));
+        assert!(svg.contains("no saved shape at ΔV/V₀ = 0.35"));
+        std::fs::remove_dir_all(&tmp).ok();
+    }
+}

@@ -36,6 +36,8 @@ pub mod colorbar;
 pub mod colormap;
 pub mod convergence_fig;
 pub mod figure;
+#[cfg(test)]
+pub(crate) mod fixtures;
 pub mod font;
 pub mod insets;
 pub mod mesh_figure;

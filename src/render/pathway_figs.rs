@@ -1301,13 +1301,15 @@ pub(crate) mod tests {
         info
     }
 
-    /// Numbers in a summary rounded to 6 significant digits, so snapshots do not depend on the
-    /// last bits of the platform's floating point.
+    /// Numbers in a summary rounded to 6 significant digits (and below 1e-12 set to zero), so
+    /// snapshots do not depend on the last bits of the platform's floating point.
     pub(crate) fn rounded(v: serde_json::Value) -> serde_json::Value {
         use serde_json::Value;
         match v {
             Value::Number(n) if !(n.is_i64() || n.is_u64()) => {
                 let x = n.as_f64().unwrap_or(f64::NAN);
+                // Values below 1e-12 are round-off (the energy of the rest shape): zero.
+                let x = if x.abs() < 1e-12 { 0.0 } else { x };
                 let r: f64 = format!("{x:.5e}").parse().unwrap_or(x);
                 serde_json::json!(r)
             }

@@ -338,3 +338,44 @@ pub fn strain_figure(run_dir: &Path, dvs: &[f64], out_stem: &Path) -> Result<Fig
     write_provenance("s-strain", &inputs, &fig.summary, &out, out_stem)?;
     Ok(out)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::render::fixtures::{fixture, snapshot};
+
+    #[test]
+    fn strain_figure_of_the_fixture_run() {
+        let run = fixture("tricolpate", "g10000_f0.01");
+        let mut fig = StrainFig::read(&run, &PAPER_STRAIN_DV).expect("strain figure");
+        fig.font_size = 10;
+        let s = &fig.summary;
+        // The quick sweep has no 0.16: the nearest saved shape (0.15) stands in, and says so.
+        assert_eq!(s.shapes[0].dv, 0.15);
+        assert_eq!(s.shapes[0].requested_dv, 0.16);
+        assert_eq!(s.shapes[1].dv, 0.35);
+        assert_eq!(s.shapes[1].paper, Some([-0.19, 0.08]));
+        for sh in &s.shapes {
+            assert!(sh.min < 0.0 && sh.max > 0.0, "{sh:?}");
+            assert!(sh.color_limit >= sh.min.abs().max(sh.max));
+            // The apertures carry the largest strains, not the exine.
+            let ap = sh.aperture.expect("aperture edges");
+            let ex = sh.exine.expect("exine edges");
+            assert!(ap[0] < ex[0] && ap[1] > ex[1], "{sh:?}");
+        }
+        // Compression grows with drying.
+        assert!(s.shapes[1].min < s.shapes[0].min);
+        let svg = snapshot("s_strain", &fig, (650, 620), s);
+        assert!(svg.contains("(nearest saved shape to 0.16)"));
+        assert!(svg.contains("paper −19.0 % to +8.0 %"));
+    }
+
+    #[test]
+    fn volumes_without_a_shape_are_refused() {
+        let run = fixture("tricolpate", "g10000_f0.01");
+        assert!(StrainFig::read(&run, &[0.6]).is_err());
+        assert!(StrainFig::read(&run, &[]).is_err());
+        assert!(StrainFig::read(&run, &[f64::NAN]).is_err());
+        assert_eq!(percent(-0.0789), "−7.9 %");
+    }
+}
