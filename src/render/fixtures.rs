@@ -98,6 +98,75 @@ fn strip(dir: &Path) -> Result<()> {
     Ok(())
 }
 
+/// Runs of at least this many consecutive polygon/polyline/rect elements are collapsed in
+/// snapshots.
+const COMPACT_RUN: usize = 20;
+
+/// The SVG with every run of [`COMPACT_RUN`] or more consecutive `<polygon`/`<polyline`/`<rect`
+/// lines (the faces and seams of a shaded mesh, the 1-pixel steps of a colour bar: thousands
+/// of them) replaced by one comment
+/// holding their count and FNV-1a hash: a snapshot then stays small and its diff readable
+/// (text, axes, curves and markers are kept line by line), while any change in a mesh drawing
+/// still changes the hash.
+pub(crate) fn compact_svg(svg: &str) -> String {
+    let mut out = String::with_capacity(svg.len() / 8);
+    let mut run: Vec<&str> = Vec::new();
+    let flush = |run: &mut Vec<&str>, out: &mut String| {
+        if run.len() >= COMPACT_RUN {
+            let joined = run.join("\n");
+            out.push_str(&format!(
+                "<!-- {} polygons/polylines/rects, fnv1a64 {:016x} -->\n",
+                run.len(),
+                super::figure::fnv1a64(joined.as_bytes())
+            ));
+        } else {
+            for l in run.iter() {
+                out.push_str(l);
+                out.push('\n');
+            }
+        }
+        run.clear();
+    };
+    for line in svg.lines() {
+        if ["<polygon", "<polyline", "<rect"]
+            .iter()
+            .any(|p| line.starts_with(p))
+        {
+            run.push(line);
+        } else {
+            flush(&mut run, &mut out);
+            out.push_str(line);
+            out.push('\n');
+        }
+    }
+    flush(&mut run, &mut out);
+    out
+}
+
+/// Check a figure drawn from fixtures and snapshot its SVG and summary: the SVG is the same
+/// when drawn twice, names no fixture path, and the snapshots are `<name>_svg` (the SVG
+/// through [`compact_svg`]) and `<name>_summary` (numbers rounded to 6 significant digits).
+/// Returns the full SVG.
+pub(crate) fn snapshot<F: super::figure::Draw, S: serde::Serialize>(
+    name: &str,
+    fig: &F,
+    size: (u32, u32),
+    summary: &S,
+) -> String {
+    use super::pathway_figs::tests::{maybe_write, summary_text};
+    maybe_write(name, size, fig);
+    let svg = super::figure::render_svg(fig, size).expect("svg");
+    assert_eq!(
+        svg,
+        super::figure::render_svg(fig, size).expect("svg"),
+        "{name}: deterministic"
+    );
+    assert!(!svg.contains("fixtures"), "{name}: no paths in the picture");
+    insta::assert_snapshot!(format!("{name}_svg"), compact_svg(&svg));
+    insta::assert_snapshot!(format!("{name}_summary"), summary_text(summary));
+    svg
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -146,76 +215,4 @@ mod tests {
             }
         }
     }
-}
-
-/// Runs of at least this many consecutive polygon/polyline/rect elements are collapsed in
-/// snapshots.
-#[cfg(test)]
-const COMPACT_RUN: usize = 20;
-
-/// The SVG with every run of [`COMPACT_RUN`] or more consecutive `<polygon`/`<polyline`/`<rect`
-/// lines (the faces and seams of a shaded mesh, the 1-pixel steps of a colour bar: thousands
-/// of them) replaced by one comment
-/// holding their count and FNV-1a hash: a snapshot then stays small and its diff readable
-/// (text, axes, curves and markers are kept line by line), while any change in a mesh drawing
-/// still changes the hash.
-#[cfg(test)]
-pub(crate) fn compact_svg(svg: &str) -> String {
-    let mut out = String::with_capacity(svg.len() / 8);
-    let mut run: Vec<&str> = Vec::new();
-    let flush = |run: &mut Vec<&str>, out: &mut String| {
-        if run.len() >= COMPACT_RUN {
-            let joined = run.join("\n");
-            out.push_str(&format!(
-                "<!-- {} polygons/polylines/rects, fnv1a64 {:016x} -->\n",
-                run.len(),
-                super::figure::fnv1a64(joined.as_bytes())
-            ));
-        } else {
-            for l in run.iter() {
-                out.push_str(l);
-                out.push('\n');
-            }
-        }
-        run.clear();
-    };
-    for line in svg.lines() {
-        if ["<polygon", "<polyline", "<rect"]
-            .iter()
-            .any(|p| line.starts_with(p))
-        {
-            run.push(line);
-        } else {
-            flush(&mut run, &mut out);
-            out.push_str(line);
-            out.push('\n');
-        }
-    }
-    flush(&mut run, &mut out);
-    out
-}
-
-/// Check a figure drawn from fixtures and snapshot its SVG and summary: the SVG is the same
-/// when drawn twice, names no fixture path, and the snapshots are `<name>_svg` (the SVG
-/// through [`compact_svg`]) and `<name>_summary` (numbers rounded to 6 significant digits).
-/// Returns the full SVG.
-#[cfg(test)]
-pub(crate) fn snapshot<F: super::figure::Draw, S: serde::Serialize>(
-    name: &str,
-    fig: &F,
-    size: (u32, u32),
-    summary: &S,
-) -> String {
-    use super::pathway_figs::tests::{maybe_write, summary_text};
-    maybe_write(name, size, fig);
-    let svg = super::figure::render_svg(fig, size).expect("svg");
-    assert_eq!(
-        svg,
-        super::figure::render_svg(fig, size).expect("svg"),
-        "{name}: deterministic"
-    );
-    assert!(!svg.contains("fixtures"), "{name}: no paths in the picture");
-    insta::assert_snapshot!(format!("{name}_svg"), compact_svg(&svg));
-    insta::assert_snapshot!(format!("{name}_summary"), summary_text(summary));
-    svg
 }
