@@ -24,5 +24,6 @@ pub mod rundir;
 pub mod scene;
 pub mod solve;
 pub mod study;
+pub mod vtk;
 
 pub use error::{Error, Result};

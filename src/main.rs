@@ -125,6 +125,11 @@ enum Cmd {
         #[arg(long)]
         out: PathBuf,
     },
+    /// (Re)write the ParaView files of a run directory: shapes/*.vtp, rest.vtp, pathway.pvd.
+    ExportVtk {
+        /// Run directory written by `pollen fold` or `pollen run`.
+        dir: PathBuf,
+    },
     /// Run a pipeline stage: every fold of a scene file, skipping up-to-date runs.
     Run {
         /// Scene file (pipeline/*.toml).
@@ -515,6 +520,15 @@ fn run(cli: Cli) -> Result<()> {
             let runs: Vec<&std::path::Path> = run.iter().map(|p| p.as_path()).collect();
             let fig = pollen::render::convergence_fig::convergence_figure(&runs, &out)?;
             println!("{}", fig.svg_path.display());
+        }
+        Cmd::ExportVtk { dir } => {
+            let e = pollen::vtk::export_dir(&dir)?;
+            println!(
+                "{} ({} shapes, {} timesteps)",
+                e.pvd.display(),
+                e.shapes.len(),
+                e.timesteps.len()
+            );
         }
         Cmd::Accuracy(a) => accuracy(a, cli.quiet)?,
         Cmd::Bench { r2, repeats } => bench(r2, repeats)?,

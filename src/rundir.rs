@@ -4,7 +4,8 @@
 //! per solved volume, with shape descriptors), `shapes/<direction>_<dv>.ply` with their
 //! descriptors `shapes/<direction>_<dv>.json`, and `analysis.csv` (one row of flat descriptors
 //! per saved shape, the rest shape first). [`crate::analyze`] computes the descriptors and
-//! recomputes them for an existing directory.
+//! recomputes them for an existing directory. [`crate::vtk`] adds `shapes/*.vtp`, `rest.vtp`
+//! and `pathway.pvd` for ParaView (`pollen export-vtk` rewrites them).
 //!
 //! The directory is written under a temporary name and renamed when complete, so an interrupted
 //! run never leaves a directory that looks finished; single files are written to a temporary
@@ -588,6 +589,8 @@ pub fn write(dir: &Path, out: &RunOutput) -> Result<()> {
         write_atomic(&p, &bytes)?;
     }
     write_json(&tmp.join("run.json"), out.info)?;
+    // ParaView files (shapes/*.vtp, rest.vtp, pathway.pvd), from the files just written.
+    crate::vtk::export_dir(&tmp)?;
     if dir.exists() {
         std::fs::remove_dir_all(dir).map_err(io(dir))?;
     }

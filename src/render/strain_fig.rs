@@ -28,6 +28,7 @@ use crate::analysis::EdgeKind;
 use crate::error::{Error, Result};
 use crate::mesh::Topology;
 use crate::rundir::Row;
+use crate::vtk::face_strains;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -269,11 +270,8 @@ impl Draw for StrainFig {
             }
             let color_of = |e: f64| diverging(symmetric(e, limit));
             let edge_colors: Vec<RGBColor> = strain.iter().map(|&e| color_of(e)).collect();
-            let face_colors: Vec<RGBColor> =
-                face_mean_strain(&self.topo, s.mesh.faces.len(), strain)
-                    .into_iter()
-                    .map(color_of)
-                    .collect();
+            let (face_mean, _) = face_strains(&self.topo, s.mesh.faces.len(), strain)?;
+            let face_colors: Vec<RGBColor> = face_mean.into_iter().map(color_of).collect();
             let style = Style {
                 fill: Fill::Faces(&face_colors),
                 edges: Edges::PerEdge {
@@ -302,25 +300,6 @@ impl Draw for StrainFig {
         }
         Ok(())
     }
-}
-
-/// Mean strain of the (up to three) edges of every face, from the per-edge `strain` in the
-/// edge order of `topo`.
-fn face_mean_strain(topo: &Topology, n_faces: usize, strain: &[f64]) -> Vec<f64> {
-    let mut sum = vec![0.0; n_faces];
-    let mut count = vec![0u32; n_faces];
-    for (h, &e) in topo.hinges.iter().zip(strain) {
-        for &f in &h.faces {
-            if let Some(k) = sum.get_mut(f as usize) {
-                *k += e;
-                count[f as usize] += 1;
-            }
-        }
-    }
-    sum.iter()
-        .zip(&count)
-        .map(|(&s, &c)| if c > 0 { s / f64::from(c) } else { 0.0 })
-        .collect()
 }
 
 /// Draw the strain figure of `run_dir` at the volumes `dvs` ([`StrainFig`] at
