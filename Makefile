@@ -25,9 +25,10 @@ MESH_R2 := $(R2)
 endif
 
 FIGURES := $(FIG)/mesh.png $(FIG)/fig2.png $(FIG)/fig5.png \
-	$(FIG)/fig3.png $(FIG)/fig4.png $(FIG)/s-phase-n2.png $(FIG)/s-phase-n4.png
+	$(FIG)/fig3.png $(FIG)/fig4.png $(FIG)/s-phase-n2.png $(FIG)/s-phase-n4.png \
+	$(FIG)/s-strain.png $(FIG)/s-area.png $(FIG)/s-aperture-shape.png $(FIG)/s-convergence.png
 
-.PHONY: figures quick test check bench stages convergence area aperture-shape phase
+.PHONY: figures quick test check bench stages convergence area aperture-shape phase fixtures
 
 figures: $(FIGURES)
 
@@ -81,12 +82,45 @@ $(FIG)/fig4.png: $(PHASE_CSV)
 	@mkdir -p $(FIG)
 	$(BIN) figure-fig4 $(foreach k,1 2 3 4,--data $(DATA)/phase_n$(k)) --out $(FIG)/fig4
 
-# Data stages whose figures are still to come.
+# SI strain map: the gamma = 10000, f = 0.01 pathway of the tricolpate stage at the paper's
+# volumes (quick mode draws the nearest saved shapes).
+$(FIG)/s-strain.png: $(DATA)/tricolpate/.done
+	@mkdir -p $(FIG)
+	$(BIN) figure-s-strain --run $(DATA)/tricolpate/g10000_f0.01 --dv 0.16,0.35 --out $(FIG)/s-strain
+
+# SI aperture-area series: A_ap/A0 = 0.25 and 0.41 (area stage) with the 1/3 pathway of Fig. 2,
+# beside the SI's ellipsoid estimate of the closed grain.
+$(FIG)/s-area.png: $(DATA)/area/.done $(DATA)/tricolpate/.done
+	@mkdir -p $(FIG)
+	$(BIN) figure-s-area --run $(DATA)/area/a0.25 --run $(DATA)/tricolpate/g7000_f0.01 \
+		--run $(DATA)/area/a0.41 --out $(FIG)/s-area
+
+# SI aperture-shape series: Psi from the colpus to the pore.
+$(FIG)/s-aperture-shape.png: $(DATA)/aperture_shape/.done
+	@mkdir -p $(FIG)
+	$(BIN) figure-s-aperture-shape --run $(DATA)/aperture_shape/psi_inf \
+		--run $(DATA)/aperture_shape/psi4 --run $(DATA)/aperture_shape/psi2 \
+		--run $(DATA)/aperture_shape/psi1 --out $(FIG)/s-aperture-shape
+
+# SI mesh convergence: the gamma = 7000, f = 0.1 pathway on four meshes (a C3-symmetric branch is
+# drawn from a sibling run directory <run>_c3 when one exists).
+$(FIG)/s-convergence.png: $(DATA)/convergence/.done
+	@mkdir -p $(FIG)
+	$(BIN) figure-s-convergence --run $(DATA)/convergence/r422.3 --run $(DATA)/convergence/r532.3 \
+		--run $(DATA)/convergence/r592.4 --run $(DATA)/convergence/r1044.6 --out $(FIG)/s-convergence
+
+# Data stages by name (make area, ...).
 convergence: $(DATA)/convergence/.done
 area: $(DATA)/area/.done
 aperture-shape: $(DATA)/aperture_shape/.done
 $(DATA)/%/.done: pipeline/%.toml $(BIN)
 	$(BIN) $(QUIET) run $< $(MODE) --data $(DATA)
+
+# The committed run directories of the figure snapshot tests (tests/fixtures, see
+# src/render/fixtures.rs): regenerate after a change to the run-directory format, then review
+# the snapshot diffs (cargo insta review, or INSTA_UPDATE=always make test).
+fixtures:
+	$(CARGO) test --lib render::fixtures::tests::regenerate_fixtures -- --ignored --nocapture
 
 check:
 	$(CARGO) fmt --all -- --check

@@ -13,6 +13,7 @@ pub mod analysis;
 pub mod analyze;
 pub mod aperture;
 pub mod contact;
+pub mod ellipsoid;
 pub mod error;
 pub mod mesh;
 pub mod model;
@@ -24,5 +25,6 @@ pub mod rundir;
 pub mod scene;
 pub mod solve;
 pub mod study;
+pub mod vtk;
 
 pub use error::{Error, Result};

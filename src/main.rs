@@ -112,6 +112,45 @@ enum Cmd {
         #[arg(long)]
         out: PathBuf,
     },
+    /// Draw the SI strain map (edges coloured by (l - l0)/l0, two viewpoints) from a run.
+    FigureSStrain {
+        #[arg(long)]
+        run: PathBuf,
+        /// Volumes Delta V/V0 to draw (the nearest saved shape of each).
+        #[arg(long, value_delimiter = ',', default_value = "0.16,0.35")]
+        dv: Vec<f64>,
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Draw the SI aperture-area figure (pathways, closure against the ellipsoid estimate).
+    FigureSArea {
+        /// Run directories (colpi), e.g. A_ap/A0 = 0.25, 1/3, 0.41.
+        #[arg(long, required = true)]
+        run: Vec<PathBuf>,
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Draw the SI aperture-shape figure (Psi from colpus to pore: grains, sections, shapes).
+    FigureSApertureShape {
+        /// Run directories, colpus first.
+        #[arg(long, required = true)]
+        run: Vec<PathBuf>,
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Draw the SI convergence figure (energies on several meshes, C3 branch, sections at 0.35).
+    FigureSConvergence {
+        /// Run directories, coarsest mesh first; a sibling DIR_c3 holds a C3-symmetric branch.
+        #[arg(long, required = true)]
+        run: Vec<PathBuf>,
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// (Re)write the ParaView files of a run directory: shapes/*.vtp, rest.vtp, pathway.pvd.
+    ExportVtk {
+        /// Run directory written by `pollen fold` or `pollen run`.
+        dir: PathBuf,
+    },
     /// Run a pipeline stage: every fold of a scene file, skipping up-to-date runs.
     Run {
         /// Scene file (pipeline/*.toml).
@@ -508,6 +547,34 @@ fn run(cli: Cli) -> Result<()> {
                 .collect();
             let fig = pollen::render::phase_figs::regime_map_figure(&stems, &out)?;
             println!("{}", fig.svg_path.display());
+        }
+        Cmd::FigureSStrain { run, dv, out } => {
+            let fig = pollen::render::strain_fig::strain_figure(&run, &dv, &out)?;
+            println!("{}", fig.svg_path.display());
+        }
+        Cmd::FigureSArea { run, out } => {
+            let runs: Vec<&std::path::Path> = run.iter().map(|p| p.as_path()).collect();
+            let fig = pollen::render::area_fig::area_figure(&runs, &out)?;
+            println!("{}", fig.svg_path.display());
+        }
+        Cmd::FigureSApertureShape { run, out } => {
+            let runs: Vec<&std::path::Path> = run.iter().map(|p| p.as_path()).collect();
+            let fig = pollen::render::aperture_shape_fig::aperture_shape_figure(&runs, &out)?;
+            println!("{}", fig.svg_path.display());
+        }
+        Cmd::FigureSConvergence { run, out } => {
+            let runs: Vec<&std::path::Path> = run.iter().map(|p| p.as_path()).collect();
+            let fig = pollen::render::convergence_fig::convergence_figure(&runs, &out)?;
+            println!("{}", fig.svg_path.display());
+        }
+        Cmd::ExportVtk { dir } => {
+            let e = pollen::vtk::export_dir(&dir)?;
+            println!(
+                "{} ({} shapes, {} timesteps)",
+                e.pvd.display(),
+                e.shapes.len(),
+                e.timesteps.len()
+            );
         }
         Cmd::Accuracy(a) => accuracy(a, cli.quiet)?,
         Cmd::Bench { r2, repeats } => bench(r2, repeats)?,

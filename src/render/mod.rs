@@ -20,6 +20,10 @@
 //!   equatorial band sections.
 //! - [`phase_figs`]: phase diagrams (Fig. 3, the SI diagrams for n = 2, 4) and the regime
 //!   maps of Fig. 4, from the phase CSVs.
+//! - [`aperture_shape_fig`]: the SI aperture-shape series (Psi from colpus to pore).
+//! - [`convergence_fig`]: the SI mesh-convergence figure (energies, C3 branch, sections).
+//! - [`area_fig`]: the SI aperture-area series with the ellipsoid estimate of the closed grain.
+//! - [`strain_fig`]: the SI strain map (edges coloured by (l - l0)/l0, two viewpoints).
 //! - [`pathway_figs`]: the paper's Fig. 2 (one pathway with shape insets) and Fig. 5 (three
 //!   pathways and the equatorial aperture length).
 //!
@@ -28,9 +32,14 @@
 //! [`Error::Io`].
 
 pub mod accuracy_fig;
+pub mod aperture_shape_fig;
+pub mod area_fig;
 pub mod colorbar;
 pub mod colormap;
+pub mod convergence_fig;
 pub mod figure;
+#[cfg(test)]
+pub(crate) mod fixtures;
 pub mod font;
 pub mod insets;
 pub mod mesh_figure;
@@ -41,6 +50,7 @@ pub mod provenance;
 pub mod run_data;
 pub mod section;
 pub mod shade;
+pub mod strain_fig;
 
 pub use figure::{fnv1a64, render_rgb, render_svg, write_figure, Draw, FigureOutput};
 pub use font::ensure_font;
