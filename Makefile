@@ -26,7 +26,7 @@ endif
 
 FIGURES := $(FIG)/mesh.png $(FIG)/fig2.png $(FIG)/fig5.png
 
-.PHONY: figures quick test check bench stages convergence area aperture-shape
+.PHONY: figures quick test check bench stages convergence area aperture-shape validate-regimes
 
 figures: $(FIGURES)
 
@@ -66,6 +66,12 @@ area: $(DATA)/area/.done
 aperture-shape: $(DATA)/aperture_shape/.done
 $(DATA)/%/.done: pipeline/%.toml $(BIN)
 	$(BIN) $(QUIET) run $< $(MODE) --data $(DATA)
+
+# Regime classification of the Fig. 5 cases and a homogeneous shell at Delta V/V0 = 0.35
+# (paper: closed, open, asymmetric, asymmetric). Paper resolution, about 4 pathways; not in CI.
+validate-regimes: $(DATA)/regimes/.done
+	$(BIN) regime --dv 0.35 $(DATA)/regimes/g10000_f0.01=closed $(DATA)/regimes/g1000_f0.01=open \
+		$(DATA)/regimes/g7000_f0.1=asymmetric $(DATA)/regimes/g7000_f1=asymmetric
 
 check:
 	$(CARGO) fmt --all -- --check

@@ -249,9 +249,9 @@ pub fn make_solver<'m>(
                 ..Default::default()
             },
         )?)),
-        SolverKind::CgPenalty => VolumeSolver::Penalty(model, pen(Inner::CgDescent, false)),
-        SolverKind::CgAugmented => VolumeSolver::Penalty(model, pen(Inner::CgDescent, true)),
-        SolverKind::LbfgsAugmented => VolumeSolver::Penalty(model, pen(Inner::Lbfgs, true)),
+        SolverKind::CgPenalty => VolumeSolver::Penalty(model, pen(Inner::CgDescent, false), None),
+        SolverKind::CgAugmented => VolumeSolver::Penalty(model, pen(Inner::CgDescent, true), None),
+        SolverKind::LbfgsAugmented => VolumeSolver::Penalty(model, pen(Inner::Lbfgs, true), None),
     })
 }
 

@@ -663,6 +663,42 @@ pub fn analyze_dir(dir: &Path) -> Result<AnalyzeReport> {
     })
 }
 
+/// The forward pathway.csv row of the run directory `dir` at Delta V/V0 = `dv` (within 1e-9),
+/// with its regime and the descriptors behind it. Errors if the directory has no such row or
+/// the row has no regime (a directory written before the analysis existed).
+pub fn forward_row(dir: &Path, dv: f64) -> Result<Row> {
+    let csv_path = dir.join("pathway.csv");
+    let bytes = read_required(&csv_path)?;
+    let rows: Vec<Row> = csv::Reader::from_reader(bytes.as_slice())
+        .deserialize()
+        .collect::<std::result::Result<_, _>>()
+        .map_err(|e| {
+            bad_file(
+                &csv_path,
+                std::io::ErrorKind::InvalidData,
+                format!("unparsable CSV: {e}"),
+            )
+        })?;
+    let row = rows
+        .into_iter()
+        .find(|r| r.is(Direction::Forward, dv))
+        .ok_or_else(|| {
+            bad_file(
+                &csv_path,
+                std::io::ErrorKind::InvalidData,
+                format!("no forward row at dv = {dv}"),
+            )
+        })?;
+    if row.regime.is_none() {
+        return Err(bad_file(
+            &csv_path,
+            std::io::ErrorKind::InvalidData,
+            format!("the row at dv = {dv} has no regime (run `pollen analyze` on it)"),
+        ));
+    }
+    Ok(row)
+}
+
 /// A pathway.csv row and a saved shape are the same step.
 fn rows_match(r: &Row, s: &SavedShape) -> bool {
     r.is(s.direction, s.dv)

@@ -4,9 +4,10 @@
 use anyhow::{bail, Context, Result};
 use clap::{Parser, Subcommand};
 use pollen::aperture::{parse_fraction, ApertureSpec, Psi};
+use pollen::contact::ContactOptions;
 use pollen::mesh::{ply, sphere, Topology};
 use pollen::model::{Material, Model, Workspace};
-use pollen::pathway::{parse_volumes, PathwayOptions};
+use pollen::pathway::{parse_volumes, MinVolumeOptions, PathwayOptions};
 use pollen::solve::{SolverKind, Tolerances};
 use pollen::study::{self, FoldSpec, MeshInput};
 use std::path::PathBuf;
@@ -61,6 +62,16 @@ enum Cmd {
     Analyze {
         /// Run directory written by `pollen fold`.
         dir: PathBuf,
+    },
+    /// Regimes of fold runs at one volume, checked against expected ones (exit status 1 if one
+    /// differs): prints one line per run with the criteria behind its regime.
+    Regime {
+        /// Delta V/V0 of the forward step to read.
+        #[arg(long, default_value_t = 0.35)]
+        dv: f64,
+        /// Run directories, each optionally with the expected regime: DIR or DIR=closed|open|asymmetric.
+        #[arg(required = true)]
+        runs: Vec<String>,
     },
     /// Draw the mesh figure (triangulation with coordination, edge-length histogram) from a PLY.
     FigureMesh {
@@ -169,6 +180,26 @@ struct FoldArgs {
     /// Do not extrapolate start shapes from the last two solutions.
     #[arg(long)]
     no_predictor: bool,
+    /// Switch the self-contact term off (the paper's Eq. 1 alone: past closure the shell can
+    /// pass through itself).
+    #[arg(long)]
+    no_contact: bool,
+    /// Contact pairs within this many rings of each other are excluded (see pollen::contact).
+    #[arg(long, default_value_t = ContactOptions::default().exclude_rings)]
+    contact_exclude_rings: usize,
+    /// Contact barrier range dhat in mean edge lengths a.
+    #[arg(long, default_value_t = ContactOptions::default().dhat_over_a)]
+    contact_dhat: f64,
+    /// Go on past the last volume of --dv, halving the step after each failed one, until a step
+    /// of --min-step cannot converge; the smallest volume reached goes to run.json and stdout.
+    #[arg(long)]
+    to_min_volume: bool,
+    /// Smallest step of the --to-min-volume search (Delta V/V0).
+    #[arg(long, default_value_t = 1e-3, requires = "to_min_volume")]
+    min_step: f64,
+    /// Largest Delta V/V0 the --to-min-volume search tries.
+    #[arg(long, default_value_t = 0.9, requires = "to_min_volume")]
+    max_dv: f64,
     #[arg(long)]
     out: PathBuf,
 }
@@ -385,13 +416,23 @@ fn run(cli: Cli) -> Result<()> {
                         volume: a.vol_tol,
                     },
                     save: a.save,
+                    contact: (!a.no_contact).then_some(ContactOptions {
+                        exclude_rings: a.contact_exclude_rings,
+                        dhat_over_a: a.contact_dhat,
+                        ..Default::default()
+                    }),
+                    to_min_volume: a.to_min_volume.then_some(MinVolumeOptions {
+                        min_step: a.min_step,
+                        max_dv: a.max_dv,
+                        ..Default::default()
+                    }),
                     ..Default::default()
                 },
                 seed_shape: a.seed_shape,
                 out: a.out,
             };
             let quiet = cli.quiet;
-            let info = study::fold(&spec, |s, i, n| {
+            let (info, results) = study::fold(&spec, |s, i, n| {
                 let r = &s.report;
                 if !r.converged {
                     eprintln!(
@@ -425,12 +466,31 @@ fn run(cli: Cli) -> Result<()> {
                 );
             }
             println!("{} ({:.1} s)", spec.out.display(), info.wall_seconds);
+            if let Some(c) = &results.contact {
+                match c.first_contact_dv {
+                    Some(dv) => println!(
+                        "contact from dv = {dv}: max E_c {:.4e}, max {} pairs, min distance {} a",
+                        c.max_e_contact,
+                        c.max_pairs,
+                        c.min_distance_a
+                            .map_or("-".to_string(), |d| format!("{d:.4}"))
+                    ),
+                    None => println!("contact: never within the barrier range"),
+                }
+            }
+            if let Some(m) = &results.min_volume {
+                println!(
+                    "minimum volume: dv = {} (V/V0 = {}), {} extra steps, stopped by {:?} (last step {:.2e})",
+                    m.dv_min, m.v_min_over_v0, m.extra_steps, m.stopped_by, m.last_step
+                );
+            }
         }
         Cmd::Analyze { dir } => {
             // `{e}`, not the error chain: the message already holds the cause, once.
             let report = pollen::analyze::analyze_dir(&dir).map_err(|e| anyhow::anyhow!("{e}"))?;
             println!("{}", report.summary());
         }
+        Cmd::Regime { dv, runs } => regimes(dv, &runs)?,
         Cmd::FigureMesh { mesh, out } => {
             let m = ply::read(&mesh)?;
             let topo = Topology::new(&m).with_context(|| format!("{}", mesh.display()))?;
@@ -466,6 +526,46 @@ fn run(cli: Cli) -> Result<()> {
         Cmd::Accuracy(a) => accuracy(a, cli.quiet)?,
         Cmd::Bench { r2, repeats } => bench(r2, repeats)?,
         Cmd::Run { scene, quick, data } => run_scene(&scene, quick, data, cli.quiet)?,
+    }
+    Ok(())
+}
+
+/// `pollen regime`: print the regime of each run at `dv` and fail if one differs from the
+/// expected one.
+fn regimes(dv: f64, runs: &[String]) -> Result<()> {
+    let mut wrong = Vec::new();
+    for spec in runs {
+        let (dir, expect) = match spec.rsplit_once('=') {
+            Some((d, e)) => (d, Some(e)),
+            None => (spec.as_str(), None),
+        };
+        let row = pollen::analyze::forward_row(std::path::Path::new(dir), dv)
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
+        let regime = row.regime.map(|r| r.as_str()).unwrap_or("");
+        let verdict = match expect {
+            Some(e) if e == regime => "as expected",
+            Some(e) => {
+                wrong.push(format!("{dir}: {regime}, expected {e}"));
+                "DIFFERS"
+            }
+            None => "",
+        };
+        let opt = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{x:.3}"));
+        println!(
+            "{dir} dv={dv}: {regime} {verdict} (converged {}, n_closed {}, min rim gap {} a, \
+             cn {}, mirror {}, concave exine {}, e_contact {:.3e}, intersections {})",
+            row.converged,
+            row.n_closed.map_or("-".into(), |n| n.to_string()),
+            opt(row.min_gap_a),
+            opt(row.cn),
+            opt(row.mirror),
+            opt(row.exine_concave_fraction),
+            row.e_contact,
+            row.intersections.map_or("-".into(), |n| n.to_string()),
+        );
+    }
+    if !wrong.is_empty() {
+        bail!("{} regime(s) differ: {}", wrong.len(), wrong.join("; "));
     }
     Ok(())
 }
@@ -509,7 +609,7 @@ fn run_scene(
             b.set_prefix(format!("[{}/{}] {name}", k + 1, runs.len()));
             b
         };
-        let info = study::fold(spec, |s, i, n| {
+        let (info, _) = study::fold(spec, |s, i, n| {
             bar.set_length(n as u64);
             bar.set_position(i as u64);
             bar.set_message(format!("dv={} {:.2}s/step", s.dv, s.report.seconds));

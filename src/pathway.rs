@@ -3,7 +3,30 @@
 //! jittered, optionally followed by the backward (rehydrating) sweep; where both sweeps solved
 //! the same volume the lower energy is marked as the pathway and the difference is the
 //! hysteresis.
+//!
+//! # Self-contact
+//!
+//! With [`PathwayOptions::contact`] set (the default) the solver minimizes the elastic energy
+//! plus the self-contact barrier of [`crate::contact`], and every move the pathway makes to a
+//! shape outside the solver is collision checked as well: the predictor's extrapolation and the
+//! jitter are scaled back to the fraction the collision check certifies from the
+//! previous solution, so a start shape never has non-adjacent elements passed through each
+//! other ([`Contact::max_safe_fraction`], which checks moves of any length). The start shape
+//! itself must be free of self-intersections. While no pair of
+//! non-adjacent elements comes within the barrier range everything is bit for bit as without
+//! contact.
+//!
+//! # Minimum volume
+//!
+//! With [`PathwayOptions::to_min_volume`] the forward sweep goes on past its last requested
+//! volume: from the last converged shape it tries Delta V/V0 + h (h = the last step of the
+//! list), keeps h after a converged step, halves it after a failed one (restarting from the
+//! last converged shape), and stops when h falls below `min_step` or Delta V/V0 would pass
+//! `max_dv`. Converged extra steps are ordinary forward steps; the failed probes are kept in
+//! [`MinVolumeReport::probes`] only. The smallest volume reached is
+//! [`MinVolumeReport::dv_min`].
 
+use crate::contact::{self_intersections, Contact, ContactOptions};
 use crate::error::{Error, Result};
 use crate::model::Model;
 use crate::rng::Rng;
@@ -51,6 +74,101 @@ pub struct PathwayOptions {
     pub save: Vec<f64>,
     /// Stop the forward sweep after this many consecutive unconverged steps (0: never).
     pub stop_after_failures: usize,
+    /// Self-contact term of the minimized energy ([`crate::contact`]); None switches it off.
+    /// Default on with [`ContactOptions::default`]; a run.json written before contact existed
+    /// reads as None (those runs had none).
+    #[serde(default)]
+    pub contact: Option<ContactOptions>,
+    /// Continue past the last requested volume until no smaller volume can be reached
+    /// (module docs); None (default) stops at the last requested volume.
+    #[serde(default)]
+    pub to_min_volume: Option<MinVolumeOptions>,
+}
+
+/// The step-halving search for the minimum achievable volume (see the module docs).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct MinVolumeOptions {
+    /// First step in Delta V/V0; 0 (default) takes the last step of the requested volumes
+    /// (0.01 if there is only one).
+    pub step: f64,
+    /// The search stops when the step would be smaller than this (default 1e-3, a tenth of the
+    /// paper's volume step).
+    pub min_step: f64,
+    /// Never try beyond this Delta V/V0 (default 0.9).
+    pub max_dv: f64,
+}
+
+impl Default for MinVolumeOptions {
+    fn default() -> Self {
+        MinVolumeOptions {
+            step: 0.0,
+            min_step: 1e-3,
+            max_dv: 0.9,
+        }
+    }
+}
+
+impl MinVolumeOptions {
+    /// Check the ranges.
+    pub fn validate(&self) -> Result<()> {
+        if !(self.step >= 0.0 && self.step < 1.0) {
+            return Err(Error::param("step", self.step, "must lie in [0, 1)"));
+        }
+        if !(self.min_step > 0.0 && self.min_step < 1.0) {
+            return Err(Error::param(
+                "min_step",
+                self.min_step,
+                "must lie in (0, 1)",
+            ));
+        }
+        if !(self.max_dv > 0.0 && self.max_dv < 1.0) {
+            return Err(Error::param("max_dv", self.max_dv, "must lie in (0, 1)"));
+        }
+        Ok(())
+    }
+}
+
+/// Why the minimum-volume search stopped.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum MinVolumeStop {
+    /// A step of `min_step` (or less) from the last converged shape did not converge.
+    MinStep,
+    /// The next volume would pass `max_dv`.
+    MaxDv,
+    /// The requested sweep itself ended unconverged: there was no converged shape to go on from
+    /// at its last volume.
+    SweepFailed,
+}
+
+/// One failed probe of the minimum-volume search.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Probe {
+    /// Target Delta V/V0 tried.
+    pub dv: f64,
+    /// Step from the last converged volume.
+    pub step: f64,
+    /// Why the solve stopped, and its residuals.
+    pub stop: crate::solve::Stop,
+    pub kkt: f64,
+    pub vol_err: f64,
+}
+
+/// Result of the minimum-volume search.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct MinVolumeReport {
+    /// The largest Delta V/V0 with a converged shape: the minimum volume is (1 - dv_min) V0.
+    pub dv_min: f64,
+    /// V_min / V0 = 1 - dv_min.
+    pub v_min_over_v0: f64,
+    /// The step that failed last (below `min_step` when stopped by it).
+    pub last_step: f64,
+    pub stopped_by: MinVolumeStop,
+    /// Extra converged steps past the requested volumes.
+    pub extra_steps: usize,
+    /// Failed probes, in order.
+    pub probes: Vec<Probe>,
 }
 
 impl Default for PathwayOptions {
@@ -65,6 +183,8 @@ impl Default for PathwayOptions {
             tolerances: Tolerances::default(),
             save: Vec::new(),
             stop_after_failures: 3,
+            contact: Some(ContactOptions::default()),
+            to_min_volume: None,
         }
     }
 }
@@ -78,8 +198,13 @@ pub struct Step {
     pub report: ConstrainedReport,
     /// Lowest energy among the sweeps at this volume (set by [`Pathway::mark_branches`]).
     pub on_pathway: bool,
-    /// This step's energy minus the other sweep's at the same volume (0 if only one).
+    /// This step's energy minus the other sweep's at the same volume (0 if only one);
+    /// energies here are the minimized objective, elastic plus contact.
     pub hysteresis: f64,
+    /// Smallest distance between non-adjacent elements in contact (within the barrier range)
+    /// at the solution, over a; None without contact or while no pair is that close.
+    #[serde(default)]
+    pub contact_min_distance_a: Option<f64>,
 }
 
 /// A computed pathway: steps in order of computation and the shapes asked for.
@@ -90,9 +215,70 @@ pub struct Pathway {
     pub shapes: Vec<(Direction, f64, Vec<f64>)>,
     /// Positions of every step (kept only when `keep_all` was requested).
     pub all_shapes: Vec<Vec<f64>>,
+    /// The minimum-volume search, if it was asked for.
+    pub min_volume: Option<MinVolumeReport>,
+    /// The contact term's lengths (None without contact).
+    pub contact: Option<ContactGeometry>,
+}
+
+/// Lengths of a pathway's contact term.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ContactGeometry {
+    /// Mean rest edge length a (mesh units).
+    pub a: f64,
+    /// Barrier range dhat (mesh units).
+    pub dhat: f64,
+    /// Smallest distance between non-excluded elements of the rest mesh over a (None if none
+    /// is within 2 a).
+    pub rest_clearance_a: Option<f64>,
+}
+
+/// Contact over a whole pathway (run.json `contact`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ContactSummary {
+    #[serde(flatten)]
+    pub geometry: ContactGeometry,
+    /// First forward Delta V/V0 whose solution has a pair within the barrier range (None if
+    /// the term never acted).
+    pub first_contact_dv: Option<f64>,
+    /// Largest contact energy of a step (units of rho_ex).
+    pub max_e_contact: f64,
+    /// Largest number of pairs within the barrier range at a solution.
+    pub max_pairs: usize,
+    /// Smallest distance of a pair in contact at a solution, over a (None if none).
+    pub min_distance_a: Option<f64>,
+    /// Seconds spent in the contact term, summed over the steps (Newton only).
+    pub seconds: f64,
+    /// Trial steps the collision check shortened, summed over the steps.
+    pub safe_step_cuts: usize,
 }
 
 impl Pathway {
+    /// The contact statistics of the pathway (None without contact).
+    pub fn contact_summary(&self) -> Option<ContactSummary> {
+        let geometry = self.contact?;
+        let steps = &self.steps;
+        Some(ContactSummary {
+            geometry,
+            first_contact_dv: steps
+                .iter()
+                .find(|s| s.direction == Direction::Forward && s.report.contact_pairs > 0)
+                .map(|s| s.dv),
+            max_e_contact: steps.iter().map(|s| s.report.e_contact).fold(0.0, f64::max),
+            max_pairs: steps
+                .iter()
+                .map(|s| s.report.contact_pairs)
+                .max()
+                .unwrap_or(0),
+            min_distance_a: steps
+                .iter()
+                .filter_map(|s| s.contact_min_distance_a)
+                .reduce(f64::min),
+            seconds: steps.iter().map(|s| s.report.time_contact).sum(),
+            safe_step_cuts: steps.iter().map(|s| s.report.safe_step_cuts).sum(),
+        })
+    }
+
     /// Steps that did not converge.
     pub fn unconverged(&self) -> Vec<&Step> {
         self.steps.iter().filter(|s| !s.report.converged).collect()
@@ -112,7 +298,7 @@ impl Pathway {
                     && b.direction == Direction::Backward
                     && (a.dv - b.dv).abs() < 1e-9
                 {
-                    let (ea, eb) = (a.report.energy.total(), b.report.energy.total());
+                    let (ea, eb) = (a.report.objective(), b.report.objective());
                     let (ca, cb) = (a.report.converged, b.report.converged);
                     // Prefer a converged step; among equals the lower energy.
                     let a_wins = (ca && !cb) || (ca == cb && ea <= eb);
@@ -189,7 +375,8 @@ pub fn dv_label(v: f64) -> String {
     format!("{}", round12(v))
 }
 
-/// Run a pathway from the shape `x0`. `progress` is called after every step.
+/// Run a pathway from the shape `x0`. `progress` is called after every step with the step, its
+/// number and the number of steps planned (which grows during a minimum-volume search).
 pub fn run(
     model: &Model,
     x0: &[f64],
@@ -206,97 +393,450 @@ pub fn run(
             "jitter must lie in [0, 1) edge lengths",
         ));
     }
-    let mut solver = VolumeSolver::new(model, o.solver, o.tolerances)?;
-    let mut rng = Rng::new(o.seed);
-    let mut path = Pathway::default();
-    let mut sweep: Vec<(Direction, f64)> = o.dv.iter().map(|&v| (Direction::Forward, v)).collect();
-    if o.backward {
-        sweep.extend(o.dv.iter().rev().skip(1).map(|&v| (Direction::Backward, v)));
+    if let Some(m) = &o.to_min_volume {
+        m.validate()?;
     }
-    let total = sweep.len();
-    let mut x = x0.to_vec();
-    // The last two solutions of the current direction, for the predictor.
-    let mut prev: Option<(f64, Vec<f64>)> = None;
-    let mut last: Option<(f64, Vec<f64>)> = None;
+    let mut solver = VolumeSolver::new(model, o.solver, o.tolerances)?;
+    let mut path = Pathway::default();
+    if let Some(co) = &o.contact {
+        let contact = Contact::from_model(model, &model.x_rest, *co)?;
+        let hits = self_intersections(&model.faces, x0);
+        if !hits.is_empty() {
+            return Err(Error::param(
+                "seed shape",
+                format!("{} intersecting face pairs", hits.len()),
+                "the self-contact term needs a start shape free of self-intersections \
+                 (switch contact off to fold it anyway)",
+            ));
+        }
+        let clearance = contact.rest_clearance_over_a();
+        path.contact = Some(ContactGeometry {
+            a: contact.a(),
+            dhat: contact.dhat(),
+            rest_clearance_a: clearance.is_finite().then_some(clearance),
+        });
+        solver.set_contact(Some(contact));
+    }
+    let mut st = Sweep {
+        model,
+        o,
+        solver,
+        rng: Rng::new(o.seed),
+        keep_all,
+        x: x0.to_vec(),
+        prev: None,
+        last: None,
+        total: o.dv.len() + if o.backward { o.dv.len() } else { 0 },
+        done: 0,
+    };
     let mut failures = 0;
-    let mut dir = Direction::Forward;
-    for (idx, &(d, dv)) in sweep.iter().enumerate() {
-        if d != dir {
-            dir = d;
-            prev = None;
-            failures = 0;
-        }
-        if o.predictor {
-            if let (Some((v1, x1)), Some((v2, x2))) = (&prev, &last) {
-                let t = (dv - v2) / (v2 - v1);
-                if t.is_finite() && t.abs() <= 2.0 {
-                    for ((xi, a), b) in x.iter_mut().zip(x1).zip(x2) {
-                        *xi = b + t * (b - a);
-                    }
-                }
-            }
-        }
-        if o.jitter > 0.0 {
-            let h = 0.5 * o.jitter * model.a;
-            for xi in x.iter_mut() {
-                *xi += rng.range(-h, h);
-            }
-            solver.invalidate();
-        }
-        let v_target = model.v0 * (1.0 - dv);
-        let mut report = solver.solve(&mut x, v_target)?;
-        if let (false, true, Some((_, xl))) = (report.converged, o.predictor, &last) {
-            // Retry from the previous solution without extrapolation.
-            let mut xr = xl.clone();
-            solver.invalidate();
-            let mut retry = solver.solve(&mut xr, v_target)?;
-            retry.seconds += report.seconds;
-            retry.iterations += report.iterations;
-            retry.evaluations += report.evaluations;
-            if retry.converged || retry.kkt < report.kkt {
-                x = xr;
-                report = retry;
-            }
-        }
-        if !x.iter().all(|c| c.is_finite()) {
-            return Err(Error::Numerical(format!(
-                "non-finite shape at Delta V/V0 = {dv}"
-            )));
-        }
-        let step = Step {
-            direction: d,
-            dv,
-            report,
-            on_pathway: true,
-            hysteresis: 0.0,
-        };
-        progress(&step, idx + 1, total);
-        if step.report.converged {
-            failures = 0;
-        } else {
-            failures += 1;
-        }
-        if o.save.iter().any(|s| (s - dv).abs() < 1e-9) {
-            path.shapes.push((d, dv, x.clone()));
-        }
-        if keep_all {
-            path.all_shapes.push(x.clone());
-        }
-        path.steps.push(step);
-        prev = last.take();
-        last = Some((dv, x.clone()));
-        if o.stop_after_failures > 0 && failures >= o.stop_after_failures && d == Direction::Forward
-        {
+    for &dv in &o.dv {
+        let step = st.step(Direction::Forward, dv, &mut path, &mut progress)?;
+        failures = if step { 0 } else { failures + 1 };
+        if o.stop_after_failures > 0 && failures >= o.stop_after_failures {
             break;
+        }
+    }
+    if let Some(m) = o.to_min_volume {
+        path.min_volume = Some(st.min_volume(&m, &mut path, &mut progress)?);
+    }
+    if o.backward {
+        // From the last forward shape back through the requested volumes (the last one again
+        // if the sweep went past it).
+        let last_dv = path
+            .steps
+            .last()
+            .map(|s| s.dv)
+            .unwrap_or(o.dv[o.dv.len() - 1]);
+        st.prev = None;
+        for &dv in o.dv.iter().rev().filter(|&&v| v < last_dv - 1e-9) {
+            st.step(Direction::Backward, dv, &mut path, &mut progress)?;
         }
     }
     path.mark_branches();
     Ok(path)
 }
 
+/// The state of a sweep: solver, current shape, the last two solutions for the predictor.
+struct Sweep<'a, 'm> {
+    model: &'m Model,
+    o: &'a PathwayOptions,
+    solver: VolumeSolver<'m>,
+    rng: Rng,
+    keep_all: bool,
+    x: Vec<f64>,
+    /// The last two solutions of the current direction (Delta V/V0, shape), for the predictor.
+    prev: Option<(f64, Vec<f64>)>,
+    last: Option<(f64, Vec<f64>)>,
+    total: usize,
+    done: usize,
+}
+
+impl Sweep<'_, '_> {
+    /// Move `self.x` by `d` (flat), scaled back to the fraction the collision check certifies
+    /// from `self.x` (all of it without contact). Exactly `x + d` when the whole move is safe.
+    fn safe_move(&mut self, d: &[f64]) {
+        let alpha = match self.solver.contact_mut() {
+            Some(c) => c.max_safe_fraction(&self.x, d),
+            None => 1.0,
+        };
+        if alpha >= 1.0 {
+            for (xi, di) in self.x.iter_mut().zip(d) {
+                *xi += di;
+            }
+        } else {
+            for (xi, di) in self.x.iter_mut().zip(d) {
+                *xi += alpha * di;
+            }
+        }
+    }
+
+    /// The start shape of a step to `dv`: the current shape, extrapolated from the last two
+    /// solutions and jittered (both collision checked).
+    fn start(&mut self, dv: f64) {
+        if self.o.predictor {
+            if let (Some((v1, x1)), Some((v2, x2))) = (&self.prev, &self.last) {
+                let t = (dv - v2) / (v2 - v1);
+                if t.is_finite() && t.abs() <= 2.0 {
+                    // x = x2 + t (x2 - x1), written as a move from the last solution x2.
+                    let predicted: Vec<f64> =
+                        x1.iter().zip(x2).map(|(a, b)| b + t * (b - a)).collect();
+                    self.x.copy_from_slice(x2);
+                    let d: Vec<f64> = predicted.iter().zip(x2).map(|(p, b)| p - b).collect();
+                    let alpha = match self.solver.contact_mut() {
+                        Some(c) => c.max_safe_fraction(x2, &d),
+                        None => 1.0,
+                    };
+                    if alpha >= 1.0 {
+                        self.x = predicted;
+                    } else {
+                        for (xi, di) in self.x.iter_mut().zip(&d) {
+                            *xi += alpha * di;
+                        }
+                    }
+                }
+            }
+        }
+        if self.o.jitter > 0.0 {
+            let h = 0.5 * self.o.jitter * self.model.a;
+            let d: Vec<f64> = (0..self.x.len()).map(|_| self.rng.range(-h, h)).collect();
+            self.safe_move(&d);
+            self.solver.invalidate();
+        }
+    }
+
+    /// Solve from the current shape to `dv` (with the retry from the last solution); the shape
+    /// is left in `self.x`.
+    fn solve(&mut self, dv: f64) -> Result<ConstrainedReport> {
+        let v_target = self.model.v0 * (1.0 - dv);
+        let mut report = self.solver.solve(&mut self.x, v_target)?;
+        if let (false, true, Some((_, xl))) = (report.converged, self.o.predictor, &self.last) {
+            // Retry from the previous solution without extrapolation.
+            let mut xr = xl.clone();
+            self.solver.invalidate();
+            let mut retry = self.solver.solve(&mut xr, v_target)?;
+            retry.seconds += report.seconds;
+            retry.iterations += report.iterations;
+            retry.evaluations += report.evaluations;
+            if retry.converged || retry.kkt < report.kkt {
+                self.x = xr;
+                report = retry;
+            }
+        }
+        if !self.x.iter().all(|c| c.is_finite()) {
+            return Err(Error::Numerical(format!(
+                "non-finite shape at Delta V/V0 = {dv}"
+            )));
+        }
+        Ok(report)
+    }
+
+    /// Record a solved step: progress, saved shapes, predictor history. Returns whether it
+    /// converged.
+    fn record(
+        &mut self,
+        d: Direction,
+        dv: f64,
+        report: ConstrainedReport,
+        path: &mut Pathway,
+        progress: &mut impl FnMut(&Step, usize, usize),
+        save: bool,
+    ) -> bool {
+        let contact_min_distance_a = self.solver.contact_mut().and_then(|c| {
+            let m = c.stats().min_distance_over_a;
+            (c.active_pairs() > 0 && m.is_finite()).then_some(m)
+        });
+        let step = Step {
+            direction: d,
+            dv,
+            report,
+            on_pathway: true,
+            hysteresis: 0.0,
+            contact_min_distance_a,
+        };
+        self.done += 1;
+        progress(&step, self.done, self.total.max(self.done));
+        let converged = step.report.converged;
+        if save || self.o.save.iter().any(|s| (s - dv).abs() < 1e-9) {
+            path.shapes.push((d, dv, self.x.clone()));
+        }
+        if self.keep_all {
+            path.all_shapes.push(self.x.clone());
+        }
+        path.steps.push(step);
+        self.prev = self.last.take();
+        self.last = Some((dv, self.x.clone()));
+        converged
+    }
+
+    /// One step of a sweep to `dv` in direction `d`. Returns whether it converged.
+    fn step(
+        &mut self,
+        d: Direction,
+        dv: f64,
+        path: &mut Pathway,
+        progress: &mut impl FnMut(&Step, usize, usize),
+    ) -> Result<bool> {
+        self.start(dv);
+        let report = self.solve(dv)?;
+        Ok(self.record(d, dv, report, path, progress, false))
+    }
+
+    /// The minimum-volume search (module docs), from the end of the forward sweep.
+    fn min_volume(
+        &mut self,
+        m: &MinVolumeOptions,
+        path: &mut Pathway,
+        progress: &mut impl FnMut(&Step, usize, usize),
+    ) -> Result<MinVolumeReport> {
+        let dv = &self.o.dv;
+        let mut h = if m.step > 0.0 {
+            m.step
+        } else if dv.len() >= 2 {
+            dv[dv.len() - 1] - dv[dv.len() - 2]
+        } else {
+            0.01
+        };
+        let last_ok = path
+            .steps
+            .last()
+            .filter(|s| s.direction == Direction::Forward && s.report.converged)
+            .map(|s| s.dv);
+        let mut report = MinVolumeReport {
+            dv_min: last_ok.unwrap_or(f64::NAN),
+            v_min_over_v0: 1.0 - last_ok.unwrap_or(f64::NAN),
+            last_step: h,
+            stopped_by: MinVolumeStop::SweepFailed,
+            extra_steps: 0,
+            probes: Vec::new(),
+        };
+        let Some(mut dv_ok) = last_ok else {
+            // No converged end shape: report the largest converged forward volume, if any.
+            let best = path
+                .steps
+                .iter()
+                .filter(|s| s.direction == Direction::Forward && s.report.converged)
+                .map(|s| s.dv)
+                .fold(0.0, f64::max);
+            report.dv_min = best;
+            report.v_min_over_v0 = 1.0 - best;
+            return Ok(report);
+        };
+        let mut x_ok = self.x.clone();
+        loop {
+            if h < m.min_step * (1.0 - 1e-9) {
+                report.stopped_by = MinVolumeStop::MinStep;
+                break;
+            }
+            let target = round12(dv_ok + h);
+            if target > m.max_dv + 1e-12 {
+                report.stopped_by = MinVolumeStop::MaxDv;
+                break;
+            }
+            self.total = self.total.max(self.done + 1);
+            self.start(target);
+            let rep = self.solve(target)?;
+            if rep.converged {
+                self.record(Direction::Forward, target, rep, path, progress, false);
+                dv_ok = target;
+                x_ok.copy_from_slice(&self.x);
+                report.extra_steps += 1;
+            } else {
+                report.probes.push(Probe {
+                    dv: target,
+                    step: h,
+                    stop: rep.stop,
+                    kkt: rep.kkt,
+                    vol_err: rep.vol_err,
+                });
+                // Back to the last converged shape, without extrapolation from it.
+                self.x.copy_from_slice(&x_ok);
+                self.prev = None;
+                self.solver.invalidate();
+                h *= 0.5;
+            }
+            report.last_step = h;
+        }
+        report.dv_min = dv_ok;
+        report.v_min_over_v0 = 1.0 - dv_ok;
+        // The minimum-volume shape is always kept.
+        if !path
+            .shapes
+            .iter()
+            .any(|(d, v, _)| *d == Direction::Forward && (v - dv_ok).abs() < 1e-9)
+        {
+            path.shapes.push((Direction::Forward, dv_ok, x_ok));
+        }
+        Ok(report)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::aperture::{ApertureSpec, Psi};
+    use crate::study::{rest_mesh, MeshInput};
+
+    /// A tricolpate (A_ap/A0 = 1/3, pole-to-pole colpi) model on a coarse sphere.
+    fn tricolpate(r2: f64, gamma: f64, f: f64) -> Model {
+        let spec = ApertureSpec::Colpi {
+            n: 3,
+            area: 1.0 / 3.0,
+            psi: Psi(f64::INFINITY),
+        };
+        let (rest, topo, _, _) = rest_mesh(&MeshInput::Sphere { r2, seed: 1 }, &spec).unwrap();
+        Model::new(&rest, &topo, crate::model::Material { gamma, f }).unwrap()
+    }
+
+    /// (all crossings, crossings of faces more than one ring apart) of the shape `x`.
+    fn crossings(model: &Model, x: &[f64]) -> (usize, usize) {
+        let hits = self_intersections(&model.faces, x);
+        let mut adj: std::collections::HashSet<(u32, u32)> = Default::default();
+        for e in &model.edges {
+            adj.insert((e[0], e[1]));
+            adj.insert((e[1], e[0]));
+        }
+        let beyond = hits
+            .iter()
+            .filter(|&&(f, g)| {
+                let (f, g) = (model.faces[f as usize], model.faces[g as usize]);
+                !f.iter().any(|&u| g.iter().any(|&w| adj.contains(&(u, w))))
+            })
+            .count();
+        (hits.len(), beyond)
+    }
+
+    #[test]
+    fn driven_past_closure_the_barrier_keeps_the_shell_from_passing_through_itself() {
+        // Tricolpate, f = 0.01, gamma = 10000 on a coarse mesh, dried until all three colpi are
+        // closed (Delta V/V0 = 0.45 at this resolution) and then on to the minimum volume.
+        let model = tricolpate(60.0, 10000.0, 0.01);
+        let on = PathwayOptions {
+            dv: parse_volumes("0:0.45:0.05").unwrap(),
+            to_min_volume: Some(MinVolumeOptions {
+                min_step: 0.02,
+                max_dv: 0.5,
+                ..Default::default()
+            }),
+            ..Default::default()
+        };
+        let a = run(&model, &model.x_rest, &on, true, |_, _, _| {}).unwrap();
+        let mut worst_one_ring = 0;
+        for (s, x) in a.steps.iter().zip(&a.all_shapes) {
+            let (all, beyond) = crossings(&model, x);
+            eprintln!(
+                "dv {}: converged {}, E_c {:.3e}, {} pairs, crossings {all} ({beyond} beyond one ring)",
+                s.dv, s.report.converged, s.report.e_contact, s.report.contact_pairs
+            );
+            assert_eq!(beyond, 0, "dv {}: faces passed through each other", s.dv);
+            assert!(s.report.e_contact.is_finite() && s.report.e_contact >= 0.0);
+            worst_one_ring = worst_one_ring.max(all);
+        }
+        let summary = a.contact_summary().unwrap();
+        assert!(
+            summary.first_contact_dv.is_some_and(|v| v <= 0.45),
+            "{summary:?}"
+        );
+        assert!(summary.max_e_contact > 0.0 && summary.max_pairs > 0);
+        // The minimum-volume search stopped, reported the last converged volume and kept it.
+        let m = a.min_volume.as_ref().expect("min volume report");
+        eprintln!("{m:?}; one-ring crossings at most {worst_one_ring}");
+        let last = a.steps.last().unwrap();
+        assert!(m.dv_min >= 0.45 && m.dv_min <= 0.5);
+        assert_eq!(last.dv, m.dv_min);
+        assert!(last.report.converged);
+        assert!(m.probes.iter().all(|p| p.dv > m.dv_min));
+        assert!(match m.stopped_by {
+            MinVolumeStop::MinStep => m.last_step < 0.02,
+            MinVolumeStop::MaxDv => m.dv_min + m.last_step > 0.5,
+            MinVolumeStop::SweepFailed => false,
+        });
+        assert!(a.shapes.iter().any(|(_, v, _)| *v == m.dv_min));
+        // Without the term the same pathway passes faces through each other.
+        let off = PathwayOptions {
+            contact: None,
+            to_min_volume: None,
+            ..on
+        };
+        let b = run(&model, &model.x_rest, &off, true, |_, _, _| {}).unwrap();
+        let beyond = crossings(&model, b.all_shapes.last().unwrap()).1;
+        eprintln!(
+            "without contact at dv {}: {beyond} crossings beyond one ring",
+            b.steps.last().unwrap().dv
+        );
+        assert!(beyond > 0);
+    }
+
+    #[test]
+    fn contact_changes_nothing_before_it_acts() {
+        // Fig. 2's shell on a coarse mesh up to Delta V/V0 = 0.2, where no pair of non-adjacent
+        // elements is within the barrier range yet: every number and every coordinate must be
+        // the same with and without the contact term (the collision checks certify every step
+        // in full, so the iterates are identical).
+        let model = tricolpate(60.0, 7000.0, 0.01);
+        let on = PathwayOptions {
+            dv: parse_volumes("0:0.2:0.05").unwrap(),
+            jitter: 0.05,
+            ..Default::default()
+        };
+        assert!(on.contact.is_some(), "contact is on by default");
+        let off = PathwayOptions {
+            contact: None,
+            ..on.clone()
+        };
+        let a = run(&model, &model.x_rest, &on, true, |_, _, _| {}).unwrap();
+        let b = run(&model, &model.x_rest, &off, true, |_, _, _| {}).unwrap();
+        assert_eq!(a.steps.len(), b.steps.len());
+        for ((sa, sb), (xa, xb)) in a
+            .steps
+            .iter()
+            .zip(&b.steps)
+            .zip(a.all_shapes.iter().zip(&b.all_shapes))
+        {
+            let (ra, rb) = (&sa.report, &sb.report);
+            assert!(ra.converged, "dv {}: {ra:?}", sa.dv);
+            assert_eq!(ra.e_contact, 0.0, "dv {}", sa.dv);
+            assert_eq!(ra.contact_pairs, 0);
+            assert_eq!(ra.safe_step_cuts, 0);
+            assert_eq!(
+                (ra.energy.stretch.to_bits(), ra.energy.bend.to_bits()),
+                (rb.energy.stretch.to_bits(), rb.energy.bend.to_bits()),
+                "dv {}: {} vs {}",
+                sa.dv,
+                ra.energy.total(),
+                rb.energy.total()
+            );
+            assert_eq!(
+                (ra.iterations, ra.kkt.to_bits()),
+                (rb.iterations, rb.kkt.to_bits())
+            );
+            assert!(xa == xb, "dv {}: shapes differ", sa.dv);
+        }
+        let summary = a.contact_summary().expect("contact summary");
+        assert_eq!(summary.first_contact_dv, None);
+        assert_eq!(summary.max_e_contact, 0.0);
+        assert!(b.contact_summary().is_none());
+    }
 
     #[test]
     fn volume_lists_parse_and_validate() {

@@ -17,7 +17,9 @@ use crate::aperture::{ApertureSpec, LabelReport};
 use crate::error::{Error, Result};
 use crate::mesh::{ply, Mesh, MeshStats};
 use crate::model::{Material, Model};
-use crate::pathway::{dv_label, Direction, Pathway, PathwayOptions};
+use crate::pathway::{
+    dv_label, ContactSummary, Direction, MinVolumeReport, Pathway, PathwayOptions,
+};
 use serde::{Deserialize, Serialize, Serializer};
 use std::path::{Path, PathBuf};
 
@@ -65,6 +67,43 @@ pub struct RunInfo {
     pub symmetry_floor: Option<f64>,
 }
 
+/// Results of a fold that run.json holds next to the [`RunInfo`] keys (the two are written
+/// flattened into one object; each reads its own keys back and ignores the other's). Every
+/// field is null in a directory written before it existed.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct RunResults {
+    /// Self-contact over the pathway (null without contact).
+    #[serde(default)]
+    pub contact: Option<ContactSummary>,
+    /// The minimum-volume search (`fold --to-min-volume`; null otherwise).
+    #[serde(default)]
+    pub min_volume: Option<MinVolumeReport>,
+    /// First forward Delta V/V0 at which the analysis finds every aperture closed
+    /// ([`crate::analysis::Closure::all_closed`]); null if it never does.
+    #[serde(default)]
+    pub closure_dv: Option<f64>,
+}
+
+/// run.json: [`RunInfo`] and [`RunResults`] as one object.
+#[derive(Serialize)]
+struct RunJson<'a> {
+    #[serde(flatten)]
+    info: &'a RunInfo,
+    #[serde(flatten)]
+    results: &'a RunResults,
+}
+
+/// Read the [`RunResults`] keys of a run.json.
+pub fn read_results(path: &Path) -> Result<RunResults> {
+    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    serde_json::from_slice(&bytes).map_err(|e| {
+        Error::io(
+            path,
+            std::io::Error::new(std::io::ErrorKind::InvalidData, e.to_string()),
+        )
+    })
+}
+
 /// One row of pathway.csv.
 ///
 /// The columns up to `hysteresis` are the solver's; the descriptor columns after them
@@ -97,6 +136,27 @@ pub struct Row {
     pub time_factor: f64,
     pub time_solve: f64,
     pub time_gradient: f64,
+    /// Self-contact energy E_c/rho_ex at the solution (not part of `energy`, which is elastic:
+    /// the minimized objective is `energy + e_contact`); 0 without contact.
+    #[serde(default)]
+    pub e_contact: f64,
+    /// Pairs of non-adjacent elements within the barrier range at the solution.
+    #[serde(default)]
+    pub contact_pairs: usize,
+    /// Smallest distance of such a pair over a (empty if there is none).
+    #[serde(default, serialize_with = "empty_if_none")]
+    pub contact_min_distance_a: Option<f64>,
+    /// Seconds in the contact term (part of `seconds`; Newton only).
+    #[serde(default)]
+    pub time_contact: f64,
+    /// Trial steps shortened by the collision check.
+    #[serde(default)]
+    pub safe_step_cuts: usize,
+    /// Verlet-list rebuilds and swept-box collision checks of the contact term (its work).
+    #[serde(default)]
+    pub contact_rebuilds: usize,
+    #[serde(default)]
+    pub contact_swept_checks: usize,
     /// Folding regime ([`crate::analysis::classify`]): closed, open or asymmetric.
     #[serde(default, serialize_with = "empty_if_none")]
     pub regime: Option<Regime>,
@@ -137,6 +197,14 @@ pub struct Row {
     /// Smallest rim-to-rim gap over the apertures, in mean edge lengths a.
     #[serde(default, serialize_with = "empty_if_none")]
     pub min_gap_a: Option<f64>,
+    /// Pairs of faces sharing no vertex that intersect (exact test,
+    /// [`crate::contact::self_intersections`]): 0 for a physical shape.
+    #[serde(default, serialize_with = "empty_if_none")]
+    pub intersections: Option<usize>,
+    /// Those of `intersections` whose faces are one ring apart (inside the neighbourhood the
+    /// contact term excludes, [`crate::analysis::Descriptors::intersections_one_ring`]).
+    #[serde(default, serialize_with = "empty_if_none")]
+    pub intersections_one_ring: Option<usize>,
 }
 
 /// CSV form of an optional value: the value, or an empty field.
@@ -174,6 +242,8 @@ impl Row {
             .iter()
             .filter_map(|c| c.min_gap_a)
             .reduce(f64::min);
+        self.intersections = Some(d.intersections);
+        self.intersections_one_ring = Some(d.intersections_one_ring);
     }
 
     /// The row's direction and target volume match (within 1e-9, the pathway's save rule).
@@ -229,6 +299,13 @@ pub fn rows(model: &Model, path: &Pathway, shapes: &[Vec<f64>]) -> Vec<Row> {
                 time_factor: r.time_factor,
                 time_solve: r.time_solve,
                 time_gradient: r.time_gradient,
+                e_contact: r.e_contact,
+                contact_pairs: r.contact_pairs,
+                contact_min_distance_a: s.contact_min_distance_a,
+                time_contact: r.time_contact,
+                safe_step_cuts: r.safe_step_cuts,
+                contact_rebuilds: r.contact_rebuilds,
+                contact_swept_checks: r.contact_swept_checks,
                 regime: None,
                 aperture_length: None,
                 strain_min: None,
@@ -244,6 +321,8 @@ pub fn rows(model: &Model, path: &Pathway, shapes: &[Vec<f64>]) -> Vec<Row> {
                 exine_concave_fraction: None,
                 n_closed: None,
                 min_gap_a: None,
+                intersections: None,
+                intersections_one_ring: None,
             }
         })
         .collect()
@@ -497,6 +576,21 @@ pub fn write_all_atomic(files: &[(PathBuf, Vec<u8>)]) -> Result<()> {
     Ok(())
 }
 
+/// Keys of run.json that may be null (absent values); a null elsewhere would be a NaN.
+const RUN_JSON_NULLABLE: &[&str] = &[
+    "seed_shape",
+    "symmetry_breaking_dv",
+    "symmetry_floor",
+    "contact",
+    "to_min_volume",
+    "min_volume",
+    "closure_dv",
+    "first_contact_dv",
+    "min_distance_a",
+    "rest_clearance_a",
+    "path",
+];
+
 /// File name stem of a saved shape: `<direction>_<dv>`.
 pub fn shape_stem(direction: Direction, dv: f64) -> String {
     format!("{}_{}", direction.name(), dv_label(dv))
@@ -505,6 +599,7 @@ pub fn shape_stem(direction: Direction, dv: f64) -> String {
 /// Everything a run directory holds.
 pub struct RunOutput<'a> {
     pub info: &'a RunInfo,
+    pub results: &'a RunResults,
     pub rest: &'a Mesh,
     pub model: &'a Model,
     pub path: &'a Pathway,
@@ -587,7 +682,18 @@ pub fn write(dir: &Path, out: &RunOutput) -> Result<()> {
     for (p, bytes) in analysis_files(&tmp, &out.analysis.rest, &saved)? {
         write_atomic(&p, &bytes)?;
     }
-    write_json(&tmp.join("run.json"), out.info)?;
+    let run_json = tmp.join("run.json");
+    write_atomic(
+        &run_json,
+        &json_bytes_finite(
+            &run_json,
+            &RunJson {
+                info: out.info,
+                results: out.results,
+            },
+            RUN_JSON_NULLABLE,
+        )?,
+    )?;
     if dir.exists() {
         std::fs::remove_dir_all(dir).map_err(io(dir))?;
     }

@@ -107,6 +107,11 @@ pub struct RunSpec {
     pub vol_tol: Option<f64>,
     /// Start from a shape file (relative to the data directory).
     pub seed_shape: Option<PathBuf>,
+    /// Self-contact term (default true; false folds with the paper's Eq. 1 alone).
+    pub contact: Option<bool>,
+    /// Continue past the last volume to the minimum achievable one
+    /// ([`crate::pathway::MinVolumeOptions`] defaults).
+    pub to_min_volume: Option<bool>,
 }
 
 /// An (f, gamma) grid: one run per pair, named `f<f>_g<gamma>`.
@@ -276,6 +281,16 @@ impl Scene {
                         volume: pick(&r.vol_tol, &d.vol_tol).unwrap_or(1e-10),
                     },
                     save,
+                    contact: r
+                        .contact
+                        .or(d.contact)
+                        .unwrap_or(true)
+                        .then(crate::contact::ContactOptions::default),
+                    to_min_volume: r
+                        .to_min_volume
+                        .or(d.to_min_volume)
+                        .unwrap_or(false)
+                        .then(crate::pathway::MinVolumeOptions::default),
                     ..Default::default()
                 },
                 seed_shape: r

@@ -8,7 +8,7 @@ use crate::error::{Error, Result};
 use crate::mesh::{ply, sphere, Mesh, Topology};
 use crate::model::{Material, Model};
 use crate::pathway::{self, PathwayOptions, Step};
-use crate::rundir::{self, MeshSource, RunInfo, RunOutput};
+use crate::rundir::{self, MeshSource, RunInfo, RunOutput, RunResults};
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
 use std::time::Instant;
@@ -65,8 +65,12 @@ pub struct FoldSpec {
     pub out: PathBuf,
 }
 
-/// Run a fold and write its run directory. `progress` sees every step.
-pub fn fold(spec: &FoldSpec, mut progress: impl FnMut(&Step, usize, usize)) -> Result<RunInfo> {
+/// Run a fold and write its run directory. `progress` sees every step. Returns what run.json
+/// holds.
+pub fn fold(
+    spec: &FoldSpec,
+    mut progress: impl FnMut(&Step, usize, usize),
+) -> Result<(RunInfo, RunResults)> {
     let start = Instant::now();
     spec.material.validate()?;
     pathway::check_volumes(&spec.pathway.dv)?;
@@ -116,15 +120,28 @@ pub fn fold(spec: &FoldSpec, mut progress: impl FnMut(&Step, usize, usize)) -> R
         symmetry_breaking_dv: analysis.symmetry_breaking_dv,
         symmetry_floor: Some(analysis.noise_floor),
     };
+    let results = RunResults {
+        contact: path.contact_summary(),
+        min_volume: path.min_volume.clone(),
+        closure_dv: path
+            .steps
+            .iter()
+            .zip(&analysis.steps)
+            .find(|(s, a)| {
+                s.direction == pathway::Direction::Forward && a.descriptors.closure.all_closed
+            })
+            .map(|(s, _)| s.dv),
+    };
     rundir::write(
         &spec.out,
         &RunOutput {
             info: &info,
+            results: &results,
             rest: &rest,
             model: &model,
             path: &path,
             analysis: &analysis,
         },
     )?;
-    Ok(info)
+    Ok((info, results))
 }

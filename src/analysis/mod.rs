@@ -35,6 +35,8 @@
 //! - [`Curvature`]: discrete mean curvature per vertex (cotangent formula, mixed Voronoi area).
 //! - [`Symmetry`]: C_n and mirror measures from a ray-cast radial function (see [`Symmetry`] for the measure and its noise floor).
 //! - [`Closure`]: per-aperture minimum rim-to-rim gap and the closed flag.
+//! - `intersections`: pairs of faces sharing no vertex that intersect (exact test of
+//!   [`crate::contact::self_intersections`]).
 
 mod closure;
 mod curvature;
@@ -523,6 +525,17 @@ pub struct Descriptors {
     pub curvature: Curvature,
     pub symmetry: Symmetry,
     pub closure: Closure,
+    /// Pairs of faces sharing no vertex that intersect (exact, [`crate::contact::self_intersections`]):
+    /// 0 for a physical shape. Not used by the classifier (a shape that passed through itself
+    /// is not a valid fold whatever its regime; the count says so).
+    #[serde(default)]
+    pub intersections: usize,
+    /// Those of `intersections` whose faces are one ring apart (a vertex of one is a neighbour
+    /// of a vertex of the other): crossings inside the neighbourhood the contact term excludes
+    /// (`ContactOptions::exclude_rings` = 1), i.e. the surface folded over within about two
+    /// triangles. `intersections - intersections_one_ring` is what the barrier prevents.
+    #[serde(default)]
+    pub intersections_one_ring: usize,
 }
 
 /// Folding regime of a shape (paper Fig. 4).
@@ -608,6 +621,8 @@ pub struct Analyzer {
     pub(crate) rims: Vec<Rims>,
     pub(crate) exine_interior: Vec<bool>,
     pub(crate) aperture_length_scaled_rest: f64,
+    /// Sorted neighbours of each vertex (for the ring distance of intersecting faces).
+    pub(crate) neighbors: Vec<Vec<u32>>,
 }
 
 impl Analyzer {
@@ -778,6 +793,13 @@ impl Analyzer {
             rims,
             exine_interior,
             aperture_length_scaled_rest: 0.0,
+            neighbors: (0..nv)
+                .map(|v| {
+                    let mut n = topo.neighbors_of(v).to_vec();
+                    n.sort_unstable();
+                    n
+                })
+                .collect(),
         };
         let c = centroid(x);
         let rest_section = section::plane_section(&an, x, c);
@@ -848,6 +870,17 @@ impl Analyzer {
         let curvature = curvature::curvature(self, x);
         let symmetry = symmetry::symmetry(self, x, c, &section);
         let closure = closure::closure(self, x, c);
+        let hits = crate::contact::self_intersections(&self.faces, x.as_flattened());
+        let one_ring = hits
+            .iter()
+            .filter(|&&(f, g)| {
+                let (f, g) = (self.faces[f as usize], self.faces[g as usize]);
+                f.iter().any(|&u| {
+                    g.iter()
+                        .any(|w| self.neighbors[u as usize].binary_search(w).is_ok())
+                })
+            })
+            .count();
         Ok(Descriptors {
             layout: self.layout,
             r0: self.r0,
@@ -864,6 +897,8 @@ impl Analyzer {
             curvature,
             symmetry,
             closure,
+            intersections: hits.len(),
+            intersections_one_ring: one_ring,
         })
     }
 }
@@ -1072,6 +1107,11 @@ impl Descriptors {
         put("mirror_angle", num(y.mirror_angle));
         put("multi_hit_fraction", num(y.multi_hit_fraction));
         put("rays_missed", y.rays_missed.to_string());
+        put("intersections", self.intersections.to_string());
+        put(
+            "intersections_one_ring",
+            self.intersections_one_ring.to_string(),
+        );
         put("n_closed", self.closure.n_closed.to_string());
         put("all_closed", self.closure.all_closed.to_string());
         for ap in &self.closure.apertures {

@@ -108,8 +108,10 @@
 //! iterated until the gap would fall below `min_gap_fraction` (default 0.1) of its value at
 //! alpha = 0; the result is the smallest such alpha, at most 1 and at most
 //! `max_sweep_over_a` * a / max|d_v| (default 2 a). Candidates are the listed pairs when the
-//! step keeps every vertex within skin/2 of the list's reference, else pairs whose swept boxes
-//! (inflated by dhat/2) overlap. A solver that never steps beyond it cannot step through the
+//! step keeps every vertex within skin/2 of the list's reference; otherwise the list is rebuilt
+//! at the step's start with a skin covering the step when no vertex moves more than
+//! [`MAX_STEP_SKIN_OVER_A`] a (so the trial points along it need no rebuild), and for longer
+//! steps the candidates are the pairs whose swept boxes (inflated by dhat/2) overlap. A solver that never steps beyond it cannot step through the
 //! barrier. [`Guarded`] wraps any [`crate::solve::Objective`] so that the CG and L-BFGS line
 //! searches get this guarantee without changes: a trial point not reachable from the previous
 //! finite trial point by a safe straight step is reported as +inf (outside the domain).
@@ -307,7 +309,12 @@ pub struct Contact {
     list: Vec<ContactPair>,
     x_ref: Vec<f64>,
     has_list: bool,
+    /// Skin of the current list (mesh units): `skin_over_a` a, or more when the list was built
+    /// for a collision check of a longer step.
+    list_skin: f64,
     rebuilds: usize,
+    /// Collision checks that needed the swept-box grid (steps beyond the list's reach).
+    swept_checks: usize,
     /// Grid cell edge over a + 2 range (see [`CELL_FACTOR`]).
     pub(crate) cell_factor: f64,
     marks: Marks,
@@ -320,6 +327,16 @@ pub struct Contact {
 /// Cell edge of the grids relative to a + 2 range, the size of an inflated face box
 /// (measured at the paper's resolution, see the timing test).
 const CELL_FACTOR: f64 = 1.0;
+/// [`Contact::max_safe_step`] of a step that leaves the list's reach: a step moving no vertex
+/// farther than this many a rebuilds the list at its start with a skin of
+/// [`STEP_SKIN_MARGIN`] times twice the step, so that the check and the line search's trial
+/// points along the step all use that list; longer steps search the swept boxes instead.
+/// Reason: the Newton solver's steps are capped at 0.5 a (`NewtonOptions::max_step`), more
+/// than the default list's reach of skin/2 = 0.25 a; a list built for the step costs one grid
+/// search where the swept-box check plus a rebuild at the trial point cost about three.
+pub const MAX_STEP_SKIN_OVER_A: f64 = 0.75;
+/// Safety factor of the step-covering skin (the step's end must lie strictly inside).
+const STEP_SKIN_MARGIN: f64 = 1.05;
 /// Conservative-advancement iterations per pair in [`Contact::max_safe_step`].
 const MAX_ADVANCE: usize = 64;
 /// IPC's mollifier threshold relative to the product of the squared rest edge lengths.
@@ -415,7 +432,9 @@ impl Contact {
             list: Vec::new(),
             x_ref: Vec::new(),
             has_list: false,
+            list_skin: 0.0,
             rebuilds: 0,
+            swept_checks: 0,
             cell_factor: CELL_FACTOR,
             marks: Marks::default(),
             marks_ee: Marks::default(),
@@ -614,9 +633,9 @@ impl Contact {
     }
 
     /// Is the Verlet list valid at `x`: built, and no vertex farther than skin/2 from its
-    /// position at the build?
+    /// position at the build (skin = the one the list was built with)?
     fn list_valid(&self, x: &[f64]) -> bool {
-        let half = 0.5 * self.opts.skin_over_a * self.a;
+        let half = 0.5 * self.list_skin;
         self.has_list
             && x.chunks_exact(3)
                 .zip(self.x_ref.chunks_exact(3))
@@ -634,19 +653,31 @@ impl Contact {
         if self.list_valid(x) {
             return false;
         }
-        self.scan(x, self.dhat + self.opts.skin_over_a * self.a);
+        self.build_list(x, self.opts.skin_over_a * self.a);
+        true
+    }
+
+    /// Build the Verlet list at `x` with skin `skin` (mesh units).
+    fn build_list(&mut self, x: &[f64], skin: f64) {
+        self.list_skin = skin;
+        self.scan(x, self.dhat + skin);
         std::mem::swap(&mut self.list, &mut self.pairs);
         self.pairs.clear();
         self.x_ref.clear();
         self.x_ref.extend_from_slice(x);
         self.has_list = true;
         self.rebuilds += 1;
-        true
     }
 
     /// Number of times the candidate list was rebuilt.
     pub fn rebuilds(&self) -> usize {
         self.rebuilds
+    }
+
+    /// Number of collision checks that searched the boxes swept by the step (steps longer than
+    /// [`MAX_STEP_SKIN_OVER_A`] a).
+    pub fn swept_checks(&self) -> usize {
+        self.swept_checks
     }
 
     fn check_input(&self, x: &[f64]) -> bool {
@@ -815,8 +846,9 @@ impl Contact {
     ///
     /// Pairs are taken from the Verlet list when every vertex stays within skin/2 of the list's
     /// reference along the whole step (pairs not in the list then stay farther than dhat);
-    /// otherwise the list is rebuilt at `x`, and if the step is longer than skin/2 the pairs
-    /// come from a grid of the boxes swept by the step.
+    /// otherwise the list is rebuilt at `x`, with a skin of twice the step (times 1.05) if no
+    /// vertex moves more than [`MAX_STEP_SKIN_OVER_A`] a, and if the step still leaves the
+    /// list's reach the pairs come from a grid of the boxes swept by the step.
     pub fn max_safe_step(&mut self, x: &[f64], d: &[f64]) -> f64 {
         if !self.check_input(x) || d.len() != x.len() || d.iter().any(|c| !c.is_finite()) {
             return 0.0;
@@ -835,8 +867,16 @@ impl Contact {
         end.clear();
         end.extend(x.iter().zip(d).map(|(p, q)| p + cap * q));
         if !(self.list_valid(x) && self.list_valid(&end)) {
-            self.has_list = false;
-            self.refresh_list(x);
+            // Rebuild at x with a skin that covers the whole step when it is moderate (then the
+            // trial points along it evaluate from the same list), else the default one.
+            let reach = cap * dmax;
+            let skin = self.opts.skin_over_a * self.a;
+            let skin = if reach <= MAX_STEP_SKIN_OVER_A * self.a {
+                skin.max(2.0 * STEP_SKIN_MARGIN * reach)
+            } else {
+                skin
+            };
+            self.build_list(x, skin);
         }
         let use_list = self.list_valid(&end);
         self.scratch = end;
@@ -850,7 +890,46 @@ impl Contact {
             }
             return alpha * cap;
         }
+        self.swept_checks += 1;
         self.swept_step(x, d, cap, eta) * cap
+    }
+
+    /// The largest fraction alpha in [0, 1] of the straight move from `x` to `x + d` that the
+    /// collision check certifies, for moves of any length: the move is cut into equal parts
+    /// that each move no vertex farther than `max_sweep_over_a` a and checked part after
+    /// part with [`Contact::max_safe_step`]. 1 when the whole move is certified (then
+    /// `x + d` itself is safe: the parts lie on the same segment). 0 for invalid input.
+    ///
+    /// Unlike [`Contact::max_safe_step`], whose locality cap shortens long steps even far
+    /// from any contact, this is 1 for every move that brings no pair closer than
+    /// `min_gap_fraction` of its gap: a pathway's predictor and a line search's long trial
+    /// steps are left untouched while nothing is near contact.
+    pub fn max_safe_fraction(&mut self, x: &[f64], d: &[f64]) -> f64 {
+        if !self.check_input(x) || d.len() != x.len() || d.iter().any(|c| !c.is_finite()) {
+            return 0.0;
+        }
+        let dmax = d
+            .chunks_exact(3)
+            .map(|v| dot([v[0], v[1], v[2]], [v[0], v[1], v[2]]))
+            .fold(0.0, f64::max)
+            .sqrt();
+        let reach = 0.99 * self.opts.max_sweep_over_a * self.a;
+        if dmax <= reach {
+            return self.max_safe_step(x, d);
+        }
+        let parts = (dmax / reach).ceil().min(1e6) as usize;
+        let part: Vec<f64> = d.iter().map(|c| c / parts as f64).collect();
+        let mut y = x.to_vec();
+        for k in 0..parts {
+            let alpha = self.max_safe_step(&y, &part);
+            if alpha < 1.0 {
+                return (k as f64 + alpha) / parts as f64;
+            }
+            for (yi, pi) in y.iter_mut().zip(&part) {
+                *yi += pi;
+            }
+        }
+        1.0
     }
 
     /// Conservative advancement of one pair along x + s cap d, s in [0, 1].
@@ -1072,7 +1151,7 @@ fn rings(nv: usize, edges: &[[u32; 2]], k: usize) -> (Vec<u32>, Vec<u32>) {
 
 /// An objective plus the contact term, with the collision check built into the evaluation: a
 /// point that cannot be reached from the previous finite evaluation by a step that
-/// [`Contact::max_safe_step`] certifies is reported as +inf (NaN gradient), which the
+/// [`Contact::max_safe_fraction`] certifies is reported as +inf (NaN gradient), which the
 /// line searches of [`crate::solve::cg_descent`] and [`crate::solve::lbfgs`] treat as outside
 /// the domain (they shrink the step). Every point with a finite value is thus joined to the
 /// first by a chain of certified straight steps, so a minimization from an intersection-free
@@ -1122,7 +1201,7 @@ impl<O: Objective> Objective for Guarded<'_, O> {
             self.step.clear();
             self.step
                 .extend(x.iter().zip(&self.anchor).map(|(a, b)| a - b));
-            if self.contact.max_safe_step(&self.anchor, &self.step) < 1.0 {
+            if self.contact.max_safe_fraction(&self.anchor, &self.step) < 1.0 {
                 self.rejected += 1;
                 grad.fill(f64::NAN);
                 return f64::INFINITY;

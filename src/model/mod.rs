@@ -88,6 +88,9 @@ pub struct Model {
     pub sin0: Vec<f64>,
     /// Per-hinge bending constants rho_IJ.
     pub rho: Vec<f64>,
+    /// Rest positions, flat (x, y, z per vertex): the reference the contact term's edge length
+    /// a and its rest-clearance check are taken from ([`crate::contact::Contact::from_model`]).
+    pub x_rest: Vec<f64>,
 }
 
 impl Model {
@@ -169,6 +172,7 @@ impl Model {
             cos0,
             sin0,
             rho,
+            x_rest: x.to_vec(),
         };
         model.v0 = model.volume(x);
         if !(model.v0 > 0.0) {

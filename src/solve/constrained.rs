@@ -51,6 +51,37 @@ pub struct ConstrainedReport {
     pub time_solve: f64,
     #[serde(default)]
     pub time_gradient: f64,
+    /// Self-contact energy E_c at the returned shape (units of rho_ex, [`crate::contact`]): 0
+    /// without contact and while no pair of non-adjacent elements is within the barrier range.
+    /// The minimized objective is `energy.total() + e_contact`; `energy` stays elastic only.
+    #[serde(default)]
+    pub e_contact: f64,
+    /// Pairs of non-adjacent elements within the barrier range at the returned shape.
+    #[serde(default)]
+    pub contact_pairs: usize,
+    /// Seconds spent in the contact term (evaluations, collision checks, list rebuilds); part of
+    /// `seconds`. Measured by the Newton solver only (0 for the penalty methods).
+    #[serde(default)]
+    pub time_contact: f64,
+    /// Trial steps that the collision check ([`crate::contact::Contact::max_safe_step`])
+    /// shortened or the guarded line search rejected.
+    #[serde(default)]
+    pub safe_step_cuts: usize,
+    /// Verlet-list rebuilds (grid searches within dhat + skin) and collision checks that
+    /// searched swept boxes during the solve: the contact term's work in machine-independent
+    /// units (about 25 ms and 85 ms each at the paper's resolution, `contact` module docs).
+    #[serde(default)]
+    pub contact_rebuilds: usize,
+    #[serde(default)]
+    pub contact_swept_checks: usize,
+}
+
+impl ConstrainedReport {
+    /// The minimized objective at the returned shape: elastic energy plus contact energy
+    /// (units of rho_ex).
+    pub fn objective(&self) -> f64 {
+        self.energy.total() + self.e_contact
+    }
 }
 
 /// Residuals of a shape: (kkt, vol_err, mu, energy), computing gradients into the buffers.

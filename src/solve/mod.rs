@@ -111,10 +111,16 @@ impl Default for Tolerances {
     }
 }
 
-/// One constrained solver instance bound to a model (keeps factorizations between solves).
+/// One constrained solver instance bound to a model (keeps factorizations between solves) and,
+/// optionally, a self-contact term ([`VolumeSolver::set_contact`]; none when built).
 pub enum VolumeSolver<'m> {
     Newton(Box<newton::Newton<'m>>),
-    Penalty(&'m crate::model::Model, penalty::PenaltyOptions),
+    /// A penalty method with its options and its contact term (if any).
+    Penalty(
+        &'m crate::model::Model,
+        penalty::PenaltyOptions,
+        Option<Box<crate::contact::Contact>>,
+    ),
 }
 
 impl<'m> VolumeSolver<'m> {
@@ -141,13 +147,13 @@ impl<'m> VolumeSolver<'m> {
                 },
             )?)),
             SolverKind::CgPenalty => {
-                VolumeSolver::Penalty(model, pen(penalty::Inner::CgDescent, false))
+                VolumeSolver::Penalty(model, pen(penalty::Inner::CgDescent, false), None)
             }
             SolverKind::CgAugmented => {
-                VolumeSolver::Penalty(model, pen(penalty::Inner::CgDescent, true))
+                VolumeSolver::Penalty(model, pen(penalty::Inner::CgDescent, true), None)
             }
             SolverKind::LbfgsAugmented => {
-                VolumeSolver::Penalty(model, pen(penalty::Inner::Lbfgs, true))
+                VolumeSolver::Penalty(model, pen(penalty::Inner::Lbfgs, true), None)
             }
         })
     }
@@ -160,7 +166,25 @@ impl<'m> VolumeSolver<'m> {
     ) -> crate::Result<constrained::ConstrainedReport> {
         match self {
             VolumeSolver::Newton(n) => n.solve(x, v_target),
-            VolumeSolver::Penalty(model, o) => Ok(penalty::solve(model, x, v_target, o)),
+            VolumeSolver::Penalty(model, o, c) => {
+                Ok(penalty::solve(model, x, v_target, o, c.as_deref_mut()))
+            }
+        }
+    }
+
+    /// Add (Some) or remove (None) the self-contact term of the minimized energy.
+    pub fn set_contact(&mut self, contact: Option<crate::contact::Contact>) {
+        match self {
+            VolumeSolver::Newton(n) => n.set_contact(contact),
+            VolumeSolver::Penalty(_, _, c) => *c = contact.map(Box::new),
+        }
+    }
+
+    /// The self-contact term, if any.
+    pub fn contact_mut(&mut self) -> Option<&mut crate::contact::Contact> {
+        match self {
+            VolumeSolver::Newton(n) => n.contact_mut(),
+            VolumeSolver::Penalty(_, _, c) => c.as_deref_mut(),
         }
     }
 

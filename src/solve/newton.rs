@@ -18,6 +18,21 @@
 //!    displacement capped at `max_step` a; non-finite trial energies (collapsed triangles) halve
 //!    the step.
 //!
+//! # Self-contact
+//!
+//! With a [`Contact`] term ([`Newton::set_contact`]) E is the elastic energy plus the barrier
+//! E_c everywhere: in the gradient (so in the stationarity residual), in the Hessian-vector
+//! products (differences of the full gradient), in the merit, and, as its positive
+//! semidefinite Gauss-Newton diagonal blocks, in the preconditioner. Every trial point is
+//! reached from the current iterate by two certified straight steps: the normal step is scaled
+//! back to what [`Contact::max_safe_step`] allows from x, and the line search along the
+//! tangential step starts at the certified fraction from x + d_n, so no iterate passes
+//! non-adjacent elements through each other. While no pair is within the barrier range the
+//! term is exactly 0, its gradient and diagonal blocks are not touched and the certified
+//! fractions are 1 (unless a step would close a gap by 90 %), so the iterates are bit for bit
+//! those without contact. The term keeps its own Verlet list and rebuilds it when a vertex has
+//! moved farther than half the skin.
+//!
 //! The factorization (about 0.8 s at paper resolution) is refreshed only when an inner solve
 //! needed more than `refactor_cg` iterations (about half the cost of a factorization in
 //! preconditioner solves) or the line search failed with a stale factor.
@@ -26,6 +41,7 @@
 use super::constrained::{dot, kkt_residual, ConstrainedReport};
 use super::precond::{Cholesky, Precision};
 use super::Stop;
+use crate::contact::Contact;
 use crate::error::Result;
 use crate::model::{EnergyParts, HessianKind, Model, SparseSym, Workspace};
 use serde::{Deserialize, Serialize};
@@ -95,6 +111,12 @@ pub struct Newton<'m> {
     t_factor: f64,
     t_solve: std::cell::Cell<f64>,
     t_grad: f64,
+    /// The self-contact term, if any (module docs).
+    contact: Option<Contact>,
+    /// Time spent in the contact term (cumulative).
+    t_contact: f64,
+    /// Trial steps shortened by the collision check (cumulative).
+    cuts: usize,
 }
 
 struct Buffers {
@@ -137,7 +159,9 @@ impl<'m> Newton<'m> {
             t_factor: 0.0,
             t_solve: std::cell::Cell::new(0.0),
             t_grad: 0.0,
-
+            contact: None,
+            t_contact: 0.0,
+            cuts: 0,
             buf: Buffers {
                 g: v(),
                 gv: v(),
@@ -163,6 +187,60 @@ impl<'m> Newton<'m> {
         self.stale = true;
     }
 
+    /// Add (Some) or remove (None) the self-contact term (module docs). It must belong to this
+    /// solver's mesh (same number of vertices).
+    pub fn set_contact(&mut self, contact: Option<Contact>) {
+        self.contact = contact;
+    }
+
+    /// The self-contact term, if any.
+    pub fn contact_mut(&mut self) -> Option<&mut Contact> {
+        self.contact.as_mut()
+    }
+
+    /// Contact energy at `x` with its gradient added into `g` (0 without contact).
+    fn contact_grad(contact: &mut Option<Contact>, t: &mut f64, x: &[f64], g: &mut [f64]) -> f64 {
+        match contact {
+            Some(c) => {
+                let s = Instant::now();
+                let e = c.energy_grad(x, g);
+                *t += s.elapsed().as_secs_f64();
+                e
+            }
+            None => 0.0,
+        }
+    }
+
+    /// Contact energy at `x` (0 without contact).
+    fn contact_energy(&mut self, x: &[f64]) -> f64 {
+        match &mut self.contact {
+            Some(c) => {
+                let s = Instant::now();
+                let e = c.energy(x);
+                self.t_contact += s.elapsed().as_secs_f64();
+                e
+            }
+            None => 0.0,
+        }
+    }
+
+    /// The largest fraction in [0, 1] of the step `d` from `x` the collision check certifies
+    /// (1 without contact).
+    fn safe_fraction(&mut self, x: &[f64], d: &[f64]) -> f64 {
+        match &mut self.contact {
+            Some(c) => {
+                let s = Instant::now();
+                let a = c.max_safe_step(x, d);
+                self.t_contact += s.elapsed().as_secs_f64();
+                if a < 1.0 {
+                    self.cuts += 1;
+                }
+                a
+            }
+            None => 1.0,
+        }
+    }
+
     /// Factorize P = H_pre(x) - mu hess V(x) + delta I, with H_pre the cheap near-exact Hessian
     /// ([`HessianKind::Preconditioner`]) and the smallest delta in 1e-8, 1e-5, 1e-3, 1e-1 times
     /// the largest diagonal entry for which the Cholesky factorization succeeds; falls back to
@@ -182,6 +260,11 @@ impl<'m> Newton<'m> {
         };
         self.model.assemble_hessian(x, kind, &mut self.hess);
         self.model.add_volume_hessian(x, -mu, &mut self.hess);
+        if let Some(c) = &mut self.contact {
+            let s = Instant::now();
+            c.add_hessian_diagonal(x, &mut self.hess);
+            self.t_contact += s.elapsed().as_secs_f64();
+        }
         let scale = self.hess.max_diagonal();
         let mut added = 0.0;
         let mut done = false;
@@ -197,6 +280,9 @@ impl<'m> Newton<'m> {
         if !done {
             self.model
                 .assemble_hessian(x, HessianKind::Psd, &mut self.hess);
+            if let Some(c) = &mut self.contact {
+                c.add_hessian_diagonal(x, &mut self.hess);
+            }
             let shift = 1e-8 * self.hess.max_diagonal();
             self.hess.add_diagonal(shift);
             self.chol.factorize(&self.hess)?;
@@ -286,7 +372,8 @@ impl<'m> Newton<'m> {
         let ep = self
             .model
             .energy_grad(&b.xt, &mut b.gp, &mut self.ws)
-            .total();
+            .total()
+            + Self::contact_grad(&mut self.contact, &mut self.t_contact, &b.xt, &mut b.gp);
         self.model.volume_grad(&b.xt, &mut b.gvp);
         for (gp, gv) in b.gp.iter_mut().zip(&b.gvp) {
             *gp -= mu * gv;
@@ -297,7 +384,8 @@ impl<'m> Newton<'m> {
         let em = self
             .model
             .energy_grad(&b.xt, &mut b.gm, &mut self.ws)
-            .total();
+            .total()
+            + Self::contact_grad(&mut self.contact, &mut self.t_contact, &b.xt, &mut b.gm);
         self.model.volume_grad(&b.xt, &mut b.gvp);
         self.evaluations += 2;
         self.t_grad += t.elapsed().as_secs_f64();
@@ -319,25 +407,31 @@ impl<'m> Newton<'m> {
         self.evaluations = 0;
         let fact0 = self.factorizations;
         let (tf0, ts0, tg0) = (self.t_factor, self.t_solve.get(), self.t_grad);
+        let (tc0, cuts0) = (self.t_contact, self.cuts);
+        let (rb0, sw0) = self
+            .contact
+            .as_ref()
+            .map_or((0, 0), |c| (c.rebuilds(), c.swept_checks()));
         let mut cg_total = 0usize;
         let sigma = model.volume_stiffness();
         let mut it = 0usize;
         let mut fails = 0usize;
-        let (stop, kkt, vol_err, mu, energy) = loop {
+        let (stop, kkt, vol_err, mu, energy, e_contact) = loop {
             let e = model.energy_grad(x, &mut self.buf.g, &mut self.ws);
+            let ec = Self::contact_grad(&mut self.contact, &mut self.t_contact, x, &mut self.buf.g);
             self.evaluations += 1;
             let v = model.volume_grad(x, &mut self.buf.gv);
             let c = v - v_target;
             let (kkt, mu) = kkt_residual(model, &self.buf.g, &self.buf.gv, v);
             let vol_err = c.abs() / model.v0;
-            if !e.total().is_finite() {
-                break (Stop::NonFinite, kkt, vol_err, mu, e);
+            if !(e.total() + ec).is_finite() {
+                break (Stop::NonFinite, kkt, vol_err, mu, e, ec);
             }
             if kkt <= o.kkt_tol && vol_err <= o.vol_tol {
-                break (Stop::Converged, kkt, vol_err, mu, e);
+                break (Stop::Converged, kkt, vol_err, mu, e, ec);
             }
             if it >= o.max_iterations {
-                break (Stop::MaxIterations, kkt, vol_err, mu, e);
+                break (Stop::MaxIterations, kkt, vol_err, mu, e, ec);
             }
             if self.stale || !self.have_factor {
                 self.refactor(x, mu)?;
@@ -402,6 +496,13 @@ impl<'m> Newton<'m> {
                     *ti *= cap / dtmax;
                 }
             }
+            // Collision check of the normal step from x (scaled back if it is not certified).
+            let safe_n = self.safe_fraction(x, &d);
+            if safe_n < 1.0 {
+                for di in d.iter_mut() {
+                    *di *= safe_n;
+                }
+            }
             // Slope of the quadratic model along d_t at x + d_n: -(b . d_t) with b the CG
             // right-hand side; negative unless d_t is a negative-curvature direction of the
             // wrong sign, which is then flipped.
@@ -418,18 +519,27 @@ impl<'m> Newton<'m> {
             }
             let mut base = std::mem::take(&mut self.buf.gp);
             base.copy_from_slice(&self.buf.xt);
-            let eb = model.energy(&base).total();
+            let eb = model.energy(&base).total() + self.contact_energy(&base);
             self.evaluations += 1;
             let phib = merit(eb, model.volume(&base) - v_target);
             let tiny = slope.abs() <= 1e-13 * phib.abs().max(1e-300);
-            let mut alpha = 1.0;
+            // The tangential line search starts at the fraction of d_t certified from the base.
+            let dt = std::mem::take(&mut self.buf.dt);
+            let mut alpha = if ok && eb.is_finite() {
+                self.safe_fraction(&base, &dt)
+            } else {
+                1.0
+            };
+            self.buf.dt = dt;
             let mut accepted = false;
-            if ok && eb.is_finite() {
+            if ok && eb.is_finite() && alpha > 0.0 {
                 for _ in 0..30 {
                     for ((t, bi), ti) in self.buf.xt.iter_mut().zip(&base).zip(&self.buf.dt) {
                         *t = bi + alpha * ti;
                     }
-                    let et = model.energy(&self.buf.xt).total();
+                    let xt = std::mem::take(&mut self.buf.xt);
+                    let et = model.energy(&xt).total() + self.contact_energy(&xt);
+                    self.buf.xt = xt;
                     self.evaluations += 1;
                     if et.is_finite() {
                         let phit = merit(et, model.volume(&self.buf.xt) - v_target);
@@ -455,9 +565,14 @@ impl<'m> Newton<'m> {
             self.buf.gp = base;
             self.buf.d = d;
             if self.trace {
+                let (rebuilds, swept) = self
+                    .contact
+                    .as_ref()
+                    .map_or((0, 0), |c| (c.rebuilds(), c.swept_checks()));
                 eprintln!(
                     "  newton it {it}: kkt {kkt:.2e} vol {vol_err:.2e} cg {cg_iters} neg {negative} \
-                     alpha {alpha:.3} capped {capped} accepted {accepted}"
+                     alpha {alpha:.3} capped {capped} accepted {accepted} contact {ec:.3e} \
+                     list rebuilds {rebuilds} swept checks {swept}"
                 );
             }
             if accepted {
@@ -466,7 +581,7 @@ impl<'m> Newton<'m> {
             } else {
                 fails += 1;
                 if fails > 2 {
-                    break (Stop::Stalled, kkt, vol_err, mu, e);
+                    break (Stop::Stalled, kkt, vol_err, mu, e, ec);
                 }
                 self.stale = true;
             }
@@ -489,6 +604,12 @@ impl<'m> Newton<'m> {
             time_factor: self.t_factor - tf0,
             time_solve: self.t_solve.get() - ts0,
             time_gradient: self.t_grad - tg0,
+            e_contact,
+            contact_pairs: self.contact.as_ref().map_or(0, |c| c.active_pairs()),
+            time_contact: self.t_contact - tc0,
+            safe_step_cuts: self.cuts - cuts0,
+            contact_rebuilds: self.contact.as_ref().map_or(0, |c| c.rebuilds()) - rb0,
+            contact_swept_checks: self.contact.as_ref().map_or(0, |c| c.swept_checks()) - sw0,
         })
     }
 

@@ -11,9 +11,16 @@
 //! stiffness/2 (dV)^2), so schedules carry over between meshes and gamma values.
 //! After a failed line search the SI-style schedule does not raise lambda further
 //! (MODEL-NOTES 7): the stage is retried once at the same lambda, then reported as stalled.
+//!
+//! With a self-contact term the penalized objective is wrapped in [`Guarded`]: the barrier is
+//! added to value and gradient, and a trial point that the collision check does not certify as
+//! reachable from the previous finite evaluation counts as outside the domain, so the line
+//! searches shorten the step instead of passing the shell through itself. One wrapper serves
+//! every stage (its chain of certified steps runs through the whole solve).
 
 use super::constrained::{kkt_residual, ConstrainedReport};
 use super::{cg_descent, lbfgs, Objective, Stop};
+use crate::contact::{Contact, Guarded};
 use crate::model::{Model, Workspace};
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
@@ -88,10 +95,53 @@ impl Objective for Penalized<'_> {
     }
 }
 
-/// Minimize E subject to V = v_target by the penalty method, from (and overwriting) `x`.
-pub fn solve(model: &Model, x: &mut [f64], v_target: f64, o: &PenaltyOptions) -> ConstrainedReport {
+/// The objective of the stages: the penalized energy, or it guarded by the contact term.
+enum Stages<'c, 'm> {
+    Plain(Penalized<'m>),
+    Guarded(Guarded<'c, Penalized<'m>>),
+}
+
+impl<'m> Stages<'_, 'm> {
+    /// The penalized energy (lambda, mu, buffers).
+    fn pen(&mut self) -> &mut Penalized<'m> {
+        match self {
+            Stages::Plain(p) => p,
+            Stages::Guarded(g) => &mut g.inner,
+        }
+    }
+
+    /// What the minimizer sees.
+    fn objective(&mut self) -> &mut dyn Objective {
+        match self {
+            Stages::Plain(p) => p,
+            Stages::Guarded(g) => g,
+        }
+    }
+
+    /// Add the contact gradient at `x` into `g`; returns (contact energy, active pairs).
+    fn add_contact(&mut self, x: &[f64], g: &mut [f64]) -> (f64, usize) {
+        match self {
+            Stages::Plain(_) => (0.0, 0),
+            Stages::Guarded(gd) => {
+                let c = gd.contact();
+                let e = c.energy_grad(x, g);
+                (e, c.active_pairs())
+            }
+        }
+    }
+}
+
+/// Minimize E (+ E_c with `contact`) subject to V = v_target by the penalty method, from (and
+/// overwriting) `x`.
+pub fn solve(
+    model: &Model,
+    x: &mut [f64],
+    v_target: f64,
+    o: &PenaltyOptions,
+    contact: Option<&mut Contact>,
+) -> ConstrainedReport {
     let start = Instant::now();
-    let mut obj = Penalized {
+    let pen = Penalized {
         model,
         ws: Workspace::new(model),
         gv: vec![0.0; model.dim()],
@@ -100,31 +150,39 @@ pub fn solve(model: &Model, x: &mut [f64], v_target: f64, o: &PenaltyOptions) ->
         mu: 0.0,
         evaluations: 0,
     };
+    let (rebuilds0, swept0) = contact
+        .as_ref()
+        .map_or((0, 0), |c| (c.rebuilds(), c.swept_checks()));
+    let mut obj = match contact {
+        Some(c) => Stages::Guarded(Guarded::new(pen, c)),
+        None => Stages::Plain(pen),
+    };
     let mut g = vec![0.0; model.dim()];
     let mut iterations = 0;
     let mut stop = Stop::MaxIterations;
     let mut retried = false;
     let mut stage = 0;
     while stage < o.max_stages {
-        let e = model.energy_grad(x, &mut g, &mut obj.ws);
-        let v = model.volume_grad(x, &mut obj.gv);
-        let c = v - v_target;
-        for (gi, gv) in g.iter_mut().zip(&obj.gv) {
-            *gi += (2.0 * obj.lambda * c - obj.mu) * gv;
+        let p = obj.pen();
+        model.energy_grad(x, &mut g, &mut p.ws);
+        let c = model.volume_grad(x, &mut p.gv) - v_target;
+        let k = 2.0 * p.lambda * c - p.mu;
+        for (gi, gv) in g.iter_mut().zip(&p.gv) {
+            *gi += k * gv;
         }
+        obj.add_contact(x, &mut g);
         let gscale = g
             .iter()
             .fold(0.0f64, |a, b| a.max(b.abs()))
             .max(1e-9 * model.force_scale());
-        let _ = e;
         let opts = cg_descent::Options {
             max_iterations: o.max_iterations,
             gtol: o.kkt_tol * gscale.max(model.force_scale() * 1e-6),
             ..Default::default()
         };
         let rep = match o.inner {
-            Inner::CgDescent => cg_descent::cg_descent(&mut obj, x, &opts),
-            Inner::Lbfgs => lbfgs::lbfgs(&mut obj, x, &opts),
+            Inner::CgDescent => cg_descent::cg_descent(obj.objective(), x, &opts),
+            Inner::Lbfgs => lbfgs::lbfgs(obj.objective(), x, &opts),
         };
         iterations += rep.iterations;
         let v = model.volume(x);
@@ -146,16 +204,28 @@ pub fn solve(model: &Model, x: &mut [f64], v_target: f64, o: &PenaltyOptions) ->
                 break;
             }
         }
+        let p = obj.pen();
         if o.augmented {
-            obj.mu -= 2.0 * obj.lambda * (v - v_target);
+            p.mu -= 2.0 * p.lambda * (v - v_target);
         } else {
-            obj.lambda *= o.growth;
+            p.lambda *= o.growth;
         }
         stage += 1;
     }
-    let energy = model.energy_grad(x, &mut g, &mut obj.ws);
-    let v = model.volume_grad(x, &mut obj.gv);
-    let (kkt, mu) = kkt_residual(model, &g, &obj.gv, v);
+    let p = obj.pen();
+    let energy = model.energy_grad(x, &mut g, &mut p.ws);
+    let v = model.volume_grad(x, &mut p.gv);
+    let (lambda, evaluations) = (p.lambda, p.evaluations);
+    let (e_contact, contact_pairs) = obj.add_contact(x, &mut g);
+    let (cuts, rebuilds, swept) = match &mut obj {
+        Stages::Guarded(gd) => {
+            let r = gd.rejected;
+            let c = gd.contact();
+            (r, c.rebuilds(), c.swept_checks())
+        }
+        Stages::Plain(_) => (0, 0, 0),
+    };
+    let (kkt, mu) = kkt_residual(model, &g, &obj.pen().gv, v);
     let c = v - v_target;
     let vol_err = c.abs() / model.v0;
     let converged = stop == Stop::Converged && vol_err <= o.vol_tol && kkt <= o.kkt_tol * 10.0;
@@ -167,13 +237,13 @@ pub fn solve(model: &Model, x: &mut [f64], v_target: f64, o: &PenaltyOptions) ->
             (Inner::Lbfgs, true) => "lbfgs_augmented".into(),
         },
         iterations,
-        evaluations: obj.evaluations,
+        evaluations,
         seconds: start.elapsed().as_secs_f64(),
         kkt,
         vol_err,
         mu,
         energy,
-        penalty: obj.lambda * c * c,
+        penalty: lambda * c * c,
         converged,
         stop: if converged {
             Stop::Converged
@@ -187,5 +257,11 @@ pub fn solve(model: &Model, x: &mut [f64], v_target: f64, o: &PenaltyOptions) ->
         time_factor: 0.0,
         time_solve: 0.0,
         time_gradient: 0.0,
+        e_contact,
+        contact_pairs,
+        time_contact: 0.0,
+        safe_step_cuts: cuts,
+        contact_rebuilds: rebuilds - rebuilds0,
+        contact_swept_checks: swept - swept0,
     }
 }
