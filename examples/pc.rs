@@ -1,6 +1,6 @@
 use pollen::aperture::{ApertureSpec, Psi};
 use pollen::model::{HessianKind, Material, Model};
-use pollen::solve::precond::Cholesky;
+use pollen::solve::precond::{Cholesky, Precision};
 use pollen::study;
 use std::time::Instant;
 fn main() {
@@ -30,7 +30,7 @@ fn main() {
     let mut h = model.hessian_pattern();
     model.assemble_hessian(&x, HessianKind::Psd, &mut h);
     h.add_diagonal(1e-3 * h.max_diagonal());
-    let mut chol = Cholesky::new(&h).unwrap();
+    let mut chol = Cholesky::new(&h, Precision::Double).unwrap();
     for (name, par) in [("seq", faer::Par::Seq), ("rayon", faer::Par::rayon(2))] {
         faer::set_global_parallelism(par);
         let t = Instant::now();
@@ -47,9 +47,11 @@ fn main() {
             t.elapsed().as_secs_f64() / 50.0 * 1e3
         );
         let t = Instant::now();
-        rayon::scope(|_| {
+        // A unique borrow moved in: the factor is Send but not Sync.
+        let (c, rr) = (&mut chol, &mut r);
+        rayon::scope(move |_| {
             for _ in 0..50 {
-                chol.solve_in_place(&mut r);
+                c.solve_in_place(rr);
             }
         });
         println!(

@@ -539,8 +539,15 @@ fn regimes(dv: f64, runs: &[String]) -> Result<()> {
             Some((d, e)) => (d, Some(e)),
             None => (spec.as_str(), None),
         };
-        let row = pollen::analyze::forward_row(std::path::Path::new(dir), dv)
-            .map_err(|e| anyhow::anyhow!("{e}"))?;
+        let row = match pollen::analyze::forward_row(std::path::Path::new(dir), dv) {
+            Ok(r) => r,
+            Err(e) => {
+                // A pathway that stopped before dv (unconverged steps) has no regime there.
+                println!("{dir} dv={dv}: no regime ({e})");
+                wrong.push(format!("{dir}: no row at dv = {dv}"));
+                continue;
+            }
+        };
         let regime = row.regime.map(|r| r.as_str()).unwrap_or("");
         let verdict = match expect {
             Some(e) if e == regime => "as expected",

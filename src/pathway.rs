@@ -560,12 +560,20 @@ impl Sweep<'_, '_> {
         report: ConstrainedReport,
         path: &mut Pathway,
         progress: &mut impl FnMut(&Step, usize, usize),
-        save: bool,
     ) -> bool {
+        // Evaluated at the kept shape (the solver's last evaluation may belong to a discarded
+        // attempt), so the distance matches the shape written out.
+        let x = &self.x;
         let contact_min_distance_a = self.solver.contact_mut().and_then(|c| {
+            c.energy(x);
             let m = c.stats().min_distance_over_a;
             (c.active_pairs() > 0 && m.is_finite()).then_some(m)
         });
+        let mut report = report;
+        if let Some(c) = self.solver.contact_mut() {
+            report.e_contact = c.stats().energy;
+            report.contact_pairs = c.active_pairs();
+        }
         let step = Step {
             direction: d,
             dv,
@@ -577,7 +585,7 @@ impl Sweep<'_, '_> {
         self.done += 1;
         progress(&step, self.done, self.total.max(self.done));
         let converged = step.report.converged;
-        if save || self.o.save.iter().any(|s| (s - dv).abs() < 1e-9) {
+        if self.o.save.iter().any(|s| (s - dv).abs() < 1e-9) {
             path.shapes.push((d, dv, self.x.clone()));
         }
         if self.keep_all {
@@ -599,7 +607,7 @@ impl Sweep<'_, '_> {
     ) -> Result<bool> {
         self.start(dv);
         let report = self.solve(dv)?;
-        Ok(self.record(d, dv, report, path, progress, false))
+        Ok(self.record(d, dv, report, path, progress))
     }
 
     /// The minimum-volume search (module docs), from the end of the forward sweep.
@@ -657,7 +665,7 @@ impl Sweep<'_, '_> {
             self.start(target);
             let rep = self.solve(target)?;
             if rep.converged {
-                self.record(Direction::Forward, target, rep, path, progress, false);
+                self.record(Direction::Forward, target, rep, path, progress);
                 dv_ok = target;
                 x_ok.copy_from_slice(&self.x);
                 report.extra_steps += 1;

@@ -65,7 +65,13 @@ pub fn self_intersections(faces: &[[u32; 3]], x: &[f64]) -> Vec<(u32, u32)> {
     if counted == 0 {
         return Vec::new();
     }
-    let h = (extent / counted as f64).max(1e-300);
+    // Cell size: the mean face extent, but not below 1e-9 of the coordinates' magnitude, so a
+    // shape collapsed to (nearly) a point still gets cell indices far from integer overflow.
+    let magnitude = x
+        .iter()
+        .filter(|c| c.is_finite())
+        .fold(0.0f64, |m, c| m.max(c.abs()));
+    let h = (extent / counted as f64).max(1e-9 * magnitude).max(1e-300);
     grid.build(h);
     let mut out = Vec::new();
     for (f, fv) in faces.iter().enumerate() {

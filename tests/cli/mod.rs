@@ -216,3 +216,101 @@ fn broken_meshes_give_one_line_errors() {
     pollen::mesh::ply::write(&open, &m, pollen::mesh::ply::PlyFormat::Ascii).unwrap();
     assert_one_line_error(&run(&open), "not closed");
 }
+
+#[test]
+fn fold_reports_contact_min_volume_and_regimes() {
+    let dir = scratch("contact");
+    let out = dir.join("run");
+    let o = pollen(&[
+        "--quiet",
+        "fold",
+        "--gamma",
+        "7000",
+        "--f",
+        "0.1",
+        "--r2",
+        "30",
+        "--dv",
+        "0:0.1:0.05",
+        "--to-min-volume",
+        "--min-step",
+        "0.05",
+        "--max-dv",
+        "0.2",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let stdout = String::from_utf8_lossy(&o.stdout).to_string();
+    assert!(stdout.contains("minimum volume: dv = 0.2"), "{stdout}");
+    let info: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("run.json")).unwrap()).unwrap();
+    assert_eq!(info["min_volume"]["dv_min"], 0.2, "{}", info["min_volume"]);
+    assert_eq!(info["min_volume"]["stopped_by"], "max_dv");
+    assert!(info["contact"]["dhat"].as_f64().unwrap() > 0.0);
+    assert!(info["pathway"]["contact"].is_object());
+    let csv = std::fs::read_to_string(out.join("pathway.csv")).unwrap();
+    let header = csv.lines().next().unwrap();
+    for col in [
+        "e_contact",
+        "contact_pairs",
+        "contact_min_distance_a",
+        "intersections",
+    ] {
+        assert!(
+            header.split(',').any(|c| c == col),
+            "no column {col}: {header}"
+        );
+    }
+    assert_eq!(
+        csv.lines().count(),
+        1 + 5,
+        "3 requested and 2 extra volumes"
+    );
+    assert!(
+        out.join("shapes/forward_0.2.ply").exists(),
+        "minimum-volume shape"
+    );
+    // The analysis keeps the columns.
+    let o = pollen(&["analyze", out.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let again = std::fs::read_to_string(out.join("pathway.csv")).unwrap();
+    assert_eq!(again.lines().next().unwrap(), header);
+    // Regimes: printed, and a wrong expectation fails with one line.
+    let o = pollen(&["regime", "--dv", "0.1", out.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let line = String::from_utf8_lossy(&o.stdout).to_string();
+    let regime = ["closed", "open", "asymmetric"]
+        .into_iter()
+        .find(|r| line.contains(&format!(": {r} ")))
+        .unwrap_or_else(|| panic!("no regime in {line}"));
+    let other = if regime == "closed" { "open" } else { "closed" };
+    let o = pollen(&[
+        "regime",
+        "--dv",
+        "0.1",
+        &format!("{}={other}", out.display()),
+    ]);
+    assert_one_line_error(&o, "differ");
+    // Without contact: no contact summary.
+    let off = dir.join("off");
+    let o = pollen(&[
+        "--quiet",
+        "fold",
+        "--gamma",
+        "7000",
+        "--f",
+        "0.1",
+        "--r2",
+        "30",
+        "--dv",
+        "0:0.05:0.05",
+        "--no-contact",
+        "--out",
+        off.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let info: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(off.join("run.json")).unwrap()).unwrap();
+    assert!(info["contact"].is_null() && info["pathway"]["contact"].is_null());
+}
