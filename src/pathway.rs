@@ -796,6 +796,43 @@ mod tests {
     }
 
     #[test]
+    fn coarse_regimes_that_hold_at_low_resolution() {
+        // Of the regime validation cases (make validate-regimes), the two asymmetric ones land
+        // in their paper regime on a coarse mesh too ((R0/a)^2 = 100, steps of 0.05): gamma 7000
+        // with f = 0.1 (C3 lost) and the homogeneous shell f = 1 (sunken exine). The other two
+        // do not hold here: gamma 10000, f = 0.01 has one colpus closed (asymmetric; open at
+        // the paper's resolution, closed in the paper) and gamma 1000, f = 0.01 stops
+        // converging before 0.35 (as at the paper's resolution).
+        let spec = ApertureSpec::Colpi {
+            n: 3,
+            area: 1.0 / 3.0,
+            psi: Psi(f64::INFINITY),
+        };
+        let (rest, topo, _, _) =
+            rest_mesh(&MeshInput::Sphere { r2: 100.0, seed: 1 }, &spec).unwrap();
+        for f in [0.1, 1.0] {
+            let model =
+                Model::new(&rest, &topo, crate::model::Material { gamma: 7000.0, f }).unwrap();
+            let o = PathwayOptions {
+                dv: parse_volumes("0:0.35:0.05").unwrap(),
+                ..Default::default()
+            };
+            let path = run(&model, &model.x_rest, &o, true, |_, _, _| {}).unwrap();
+            let a = crate::analyze::analyze_pathway(&rest, &topo, &spec, &path).unwrap();
+            let last = a.steps.last().unwrap();
+            assert!(path.steps.last().unwrap().report.converged);
+            assert_eq!(last.dv, 0.35);
+            assert_eq!(
+                last.regime(),
+                crate::analysis::Regime::Asymmetric,
+                "f = {f}: {:?}",
+                last.classification
+            );
+            assert_eq!(last.descriptors.intersections, 0);
+        }
+    }
+
+    #[test]
     fn contact_changes_nothing_before_it_acts() {
         // Fig. 2's shell on a coarse mesh up to Delta V/V0 = 0.2, where no pair of non-adjacent
         // elements is within the barrier range yet: every number and every coordinate must be
