@@ -28,7 +28,7 @@ FIGURES := $(FIG)/mesh.png $(FIG)/fig2.png $(FIG)/fig5.png \
 	$(FIG)/fig3.png $(FIG)/fig4.png $(FIG)/s-phase-n2.png $(FIG)/s-phase-n4.png \
 	$(FIG)/s-strain.png $(FIG)/s-area.png $(FIG)/s-aperture-shape.png $(FIG)/s-convergence.png
 
-.PHONY: figures quick test check bench stages convergence area aperture-shape phase fixtures
+.PHONY: figures quick test check bench stages convergence area aperture-shape phase fixtures validate-regimes
 
 figures: $(FIGURES)
 
@@ -121,6 +121,12 @@ $(DATA)/%/.done: pipeline/%.toml $(BIN)
 # the snapshot diffs (cargo insta review, or INSTA_UPDATE=always make test).
 fixtures:
 	$(CARGO) test --lib render::fixtures::tests::regenerate_fixtures -- --ignored --nocapture
+
+# Regime classification of the Fig. 5 cases and a homogeneous shell at Delta V/V0 = 0.35
+# (paper: closed, open, asymmetric, asymmetric). Paper resolution, about 4 pathways; not in CI.
+validate-regimes: $(DATA)/regimes/.done
+	$(BIN) regime --dv 0.35 $(DATA)/regimes/g10000_f0.01=closed $(DATA)/regimes/g1000_f0.01=open \
+		$(DATA)/regimes/g7000_f0.1=asymmetric $(DATA)/regimes/g7000_f1=asymmetric
 
 check:
 	$(CARGO) fmt --all -- --check

@@ -33,7 +33,10 @@ pub enum Error {
     /// and deliberately not exposed as `source()`, so that error-chain printers (anyhow's
     /// `{:#}`) do not repeat it.
     #[error("{path}: {cause}")]
-    Io { path: PathBuf, cause: std::io::Error },
+    Io {
+        path: PathBuf,
+        cause: std::io::Error,
+    },
 }
 
 /// Result alias for the library.

@@ -96,6 +96,13 @@ pub struct PhaseSpec {
     /// |V - V_target|/V0 tolerance (default 1e-10).
     #[serde(default = "default_vol")]
     pub vol_tol: f64,
+    /// Self-contact on (default true).
+    #[serde(default = "default_true")]
+    pub contact: bool,
+}
+
+fn default_true() -> bool {
+    true
 }
 
 /// The (f, gamma) grid.
@@ -169,6 +176,8 @@ pub struct PhaseContext {
     pub branch: BranchSearch,
     /// The f whose forward shapes seed the symmetric branch (the grid's smallest).
     pub f_seed: f64,
+    /// Self-contact in every sweep (scene key `contact`, default true; see [`crate::contact`]).
+    pub contact: bool,
 }
 
 /// One grid point to solve.
@@ -323,6 +332,7 @@ impl PhaseScene {
                 },
                 branch: b.clone(),
                 f_seed: fs_sorted[0],
+                contact: p.contact,
             },
             points,
             out: data.join(&self.name),
@@ -411,6 +421,8 @@ pub struct PointResult {
     /// Wall time of the point (s).
     pub seconds: f64,
     pub branches: Vec<Branch>,
+    /// Branches that could not be started, with the reason.
+    pub skipped: Vec<String>,
     pub section: Vec<SectionPath>,
 }
 
@@ -460,12 +472,35 @@ impl<'a> Sweep<'a> {
     }
 
     fn options(&self, dv: Vec<f64>, save: Vec<f64>) -> PathwayOptions {
-        PathwayOptions {
+        let mut o = PathwayOptions {
             dv,
             solver: SolverKind::Newton,
             tolerances: self.ctx.tolerances,
             save,
             ..Default::default()
+        };
+        if !self.ctx.contact {
+            o.contact = None;
+        }
+        o
+    }
+
+    /// A branch sweep; a sweep that cannot start (e.g. the self-contact term refuses a start
+    /// shape that crosses itself) is recorded in `skipped` instead of failing the point.
+    fn branch_run(
+        &self,
+        name: &str,
+        model: &Model,
+        x0: &[f64],
+        o: &PathwayOptions,
+        skipped: &mut Vec<String>,
+    ) -> Option<Pathway> {
+        match pathway::run(model, x0, o, false, |_, _, _| {}) {
+            Ok(p) => Some(p),
+            Err(e) => {
+                skipped.push(format!("{name}: {e}"));
+                None
+            }
         }
     }
 
@@ -516,6 +551,7 @@ impl<'a> Sweep<'a> {
         let symmetry_breaking_dv =
             analyze::symmetry_breaking_dv(cns.iter().map(|c| (c.0, c.1, c.3)), floor);
         let mut candidates: Vec<Candidate> = Vec::new();
+        let mut skipped: Vec<String> = Vec::new();
         // The furthest volume the forward sweep solved (it stops after repeated unconverged
         // steps; such a point is reported unconverged with its last shape).
         let reached_dv = fwd
@@ -548,16 +584,12 @@ impl<'a> Sweep<'a> {
             if let Some(x_top) = shape_at(&fwd, top) {
                 let t = Instant::now();
                 let dvs = volumes(top, dv, h)[1..].to_vec();
-                let back = pathway::run(
-                    &model,
-                    x_top,
-                    &self.options(dvs, vec![dv]),
-                    false,
-                    |_, _, _| {},
-                )?;
-                if let Some((_, _, x)) = back.shapes.first() {
+                let o = self.options(dvs, vec![dv]);
+                let back = self.branch_run("backward", &model, x_top, &o, &mut skipped);
+                if let Some((_, _, x)) = back.as_ref().and_then(|b| b.shapes.first()) {
+                    let back = back.as_ref().expect("some");
                     let secs = t.elapsed().as_secs_f64();
-                    Candidate::push(&mut candidates, "backward", &back, x, dv, secs);
+                    Candidate::push(&mut candidates, "backward", back, x, dv, secs);
                 }
             }
         }
@@ -569,11 +601,12 @@ impl<'a> Sweep<'a> {
                     let mut o = self.options(volumes(j0, dv, h)[1..].to_vec(), vec![dv]);
                     o.jitter = b.jitter;
                     o.seed = sd;
-                    let jp = pathway::run(&model, x_j, &o, false, |_, _, _| {})?;
-                    if let Some((_, _, x)) = jp.shapes.first() {
+                    let name = format!("jitter-{sd}");
+                    let jp = self.branch_run(&name, &model, x_j, &o, &mut skipped);
+                    if let Some((_, _, x)) = jp.as_ref().and_then(|j| j.shapes.first()) {
+                        let jp = jp.as_ref().expect("some");
                         let secs = t.elapsed().as_secs_f64();
-                        let name = format!("jitter-{sd}");
-                        Candidate::push(&mut candidates, &name, &jp, x, dv, secs);
+                        Candidate::push(&mut candidates, &name, jp, x, dv, secs);
                     }
                 }
             }
@@ -590,16 +623,12 @@ impl<'a> Sweep<'a> {
         if b.symmetric && !forward_symmetric {
             if let Some(seed) = seed {
                 let t = Instant::now();
-                let sp = pathway::run(
-                    &model,
-                    seed,
-                    &self.options(volumes(s0, dv, h), vec![dv]),
-                    false,
-                    |_, _, _| {},
-                )?;
-                if let Some((_, _, x)) = sp.shapes.first() {
+                let o = self.options(volumes(s0, dv, h), vec![dv]);
+                let sp = self.branch_run("symmetric", &model, seed, &o, &mut skipped);
+                if let Some((_, _, x)) = sp.as_ref().and_then(|p| p.shapes.first()) {
                     let secs = t.elapsed().as_secs_f64();
-                    Candidate::push(&mut candidates, "symmetric", &sp, x, dv, secs);
+                    let sp = sp.as_ref().expect("some");
+                    Candidate::push(&mut candidates, "symmetric", sp, x, dv, secs);
                     let d = analyze::describe(&self.analyzer, "symmetric", x)?;
                     let cl = crate::analysis::classify_explained(&d, floor);
                     described.push((d, cl));
@@ -681,6 +710,7 @@ impl<'a> Sweep<'a> {
             intersections: branches[best].intersections,
             seconds: start.elapsed().as_secs_f64(),
             branches,
+            skipped,
             section,
         };
         let seed_out = shape_at(&fwd, s0).cloned();
@@ -1152,7 +1182,11 @@ mod tests {
         let mut crossed = b.clone();
         crossed[2].intersections = 3;
         crossed[3].intersections = 1;
-        assert_eq!(choose(&crossed), 0, "a self-intersecting branch is never the answer");
+        assert_eq!(
+            choose(&crossed),
+            0,
+            "a self-intersecting branch is never the answer"
+        );
         assert_eq!(distinct(&crossed, 1e-6).0, 1);
     }
 
