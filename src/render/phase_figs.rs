@@ -497,6 +497,31 @@ mod tests {
         assert!(svg.contains("1.51*") || svg.contains("1.51</text>"));
     }
 
+    /// Snapshots of the phase figures from the committed fixture (tests/fixtures/phase: a 2 x 2
+    /// grid at (R0/a)^2 = 20 made by `pollen run tests/fixtures/phase/phase_n3.toml --data
+    /// tests/fixtures/phase`, keeping the CSVs).
+    #[test]
+    fn phase_figures_match_their_snapshots() {
+        let stem = crate::render::fixtures::fixtures_root().join("phase/phase_n3");
+        let data = PhaseData::read(&stem).unwrap();
+        assert_eq!(data.rows.len(), 4);
+        assert_eq!(data.sections.len(), 4, "every point has its section");
+        let summary: Vec<(f64, f64, String, f64, bool)> = data
+            .rows
+            .iter()
+            .map(|r| (r.f, r.gamma, r.regime.to_string(), r.elongation, r.converged))
+            .collect();
+        let grid = PhaseGrid {
+            data: data.clone(),
+            title: "n = 3 (fixture)".into(),
+        };
+        crate::render::fixtures::snapshot("fig3", &grid, grid_size(2, 2), &summary);
+        let map = RegimeMap {
+            panels: vec![("n = 1".into(), None), ("n = 3".into(), Some(data))],
+        };
+        crate::render::fixtures::snapshot("fig4", &map, REGIME_MAP_SIZE, &summary);
+    }
+
     #[test]
     fn regime_map_draws_missing_panels_as_no_data() {
         let fig = RegimeMap {
