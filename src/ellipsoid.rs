@@ -69,8 +69,9 @@ mod tests {
         let third = closed_grain(1.0 / 3.0, 3).expect("estimate");
         assert!((third.eq_size - 2.0 / 3.0).abs() < 1e-15);
         assert!((third.z_size - 4.0 / 3.0).abs() < 1e-15);
-        // "For 0.25, 0.33 and 0.41 the equation predicts 0.30, 0.41 and 0.51."
-        for (phi, printed) in [(0.25, 0.30), (0.33, 0.41), (0.41, 0.51)] {
+        // "For 0.25, 0.33 and 0.41 the equation predicts 0.30, 0.41 and 0.51" (0.33 is the
+        // tricolpate 1/3: 0.33 itself gives 0.403).
+        for (phi, printed) in [(0.25, 0.30), (1.0 / 3.0, 0.41), (0.41, 0.51)] {
             let e = closed_grain(phi, 3).expect("estimate");
             assert!(
                 (e.dv_in - printed).abs() < 0.005,
