@@ -330,16 +330,41 @@ pub fn stamp(spec: &FoldSpec) -> String {
 /// then recomputed).
 pub fn up_to_date(spec: &FoldSpec, stamp: &str) -> bool {
     let dir = &spec.out;
-    let shapes_present = spec.pathway.save.iter().all(|&dv| {
-        dir.join("shapes")
-            .join(format!("forward_{}.ply", crate::pathway::dv_label(dv)))
-            .exists()
-    });
+    // A sweep that gave up (repeated unconverged steps) never reaches its last volumes: only the
+    // shapes up to the furthest forward volume it solved can exist.
+    let reached = furthest_forward_dv(&dir.join("pathway.csv")).unwrap_or(f64::INFINITY);
+    let shapes_present = spec
+        .pathway
+        .save
+        .iter()
+        .filter(|&&dv| dv <= reached + 1e-9)
+        .all(|&dv| {
+            dir.join("shapes")
+                .join(format!("forward_{}.ply", crate::pathway::dv_label(dv)))
+                .exists()
+        });
     std::fs::read_to_string(dir.join("stamp"))
         .map(|s| s.trim() == stamp)
         .unwrap_or(false)
         && dir.join("run.json").exists()
         && shapes_present
+}
+
+/// Largest forward `dv` in a pathway.csv (None if unreadable).
+fn furthest_forward_dv(path: &Path) -> Option<f64> {
+    let mut r = csv::Reader::from_path(path).ok()?;
+    let h = r.headers().ok()?.clone();
+    let di = h.iter().position(|c| c == "direction")?;
+    let vi = h.iter().position(|c| c == "dv")?;
+    let mut best: Option<f64> = None;
+    for rec in r.records() {
+        let rec = rec.ok()?;
+        if rec.get(di) == Some("forward") {
+            let v: f64 = rec.get(vi)?.parse().ok()?;
+            best = Some(best.map_or(v, |b: f64| b.max(v)));
+        }
+    }
+    best
 }
 
 #[cfg(test)]

@@ -509,7 +509,15 @@ mod tests {
         let summary: Vec<(f64, f64, String, f64, bool)> = data
             .rows
             .iter()
-            .map(|r| (r.f, r.gamma, r.regime.to_string(), r.elongation, r.converged))
+            .map(|r| {
+                (
+                    r.f,
+                    r.gamma,
+                    r.regime.to_string(),
+                    r.elongation,
+                    r.converged,
+                )
+            })
             .collect();
         let grid = PhaseGrid {
             data: data.clone(),
