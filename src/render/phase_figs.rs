@@ -149,7 +149,7 @@ pub struct PhaseGrid {
 
 /// Pixel size of a [`PhaseGrid`] with `nf` columns and `ng` rows.
 pub fn grid_size(nf: usize, ng: usize) -> (u32, u32) {
-    (110 + 96 * nf as u32, 130 + 96 * ng as u32)
+    ((110 + 96 * nf as u32).max(600), 130 + 96 * ng as u32)
 }
 
 impl Draw for PhaseGrid {
