@@ -99,6 +99,10 @@ pub struct PhaseSpec {
     /// Self-contact on (default true).
     #[serde(default = "default_true")]
     pub contact: bool,
+    /// Also follow every point's forward pathway past `dv` to the minimum achievable volume
+    /// (the SI does this for n = 1; needs contact). Default false.
+    #[serde(default)]
+    pub min_volume: bool,
 }
 
 fn default_true() -> bool {
@@ -178,6 +182,10 @@ pub struct PhaseContext {
     pub f_seed: f64,
     /// Self-contact in every sweep (scene key `contact`, default true; see [`crate::contact`]).
     pub contact: bool,
+    /// Run the minimum-volume search from the forward pathway's last shape. Not serialized when
+    /// false, so that stamps of diagrams without it are those from before the option existed.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub min_volume: bool,
 }
 
 /// One grid point to solve.
@@ -291,6 +299,11 @@ impl PhaseScene {
                 p.dv, b.overshoot
             )));
         }
+        if p.min_volume && !p.contact {
+            return Err(err(
+                "min_volume needs contact: without it a shell can pass through itself".into(),
+            ));
+        }
         if b.jitter_span > p.dv || b.symmetric_from > p.dv {
             return Err(err(
                 "jitter_span and symmetric_from must not exceed dv".into()
@@ -333,6 +346,7 @@ impl PhaseScene {
                 branch: b.clone(),
                 f_seed: fs_sorted[0],
                 contact: p.contact,
+                min_volume: p.min_volume,
             },
             points,
             out: data.join(&self.name),
@@ -411,6 +425,12 @@ pub struct PointResult {
     pub symmetry_floor: f64,
     /// Largest Delta V/V0 at which the forward sweep converged (below `dv` if it gave up).
     pub reached_dv: f64,
+    /// Minimum achievable volume as Delta V/V0 (when the scene asks for it), with why the search
+    /// stopped.
+    #[serde(default)]
+    pub min_volume_dv: Option<f64>,
+    #[serde(default)]
+    pub min_volume_stop: Option<String>,
     pub cn: f64,
     pub mirror: f64,
     pub n_closed: usize,
@@ -681,6 +701,24 @@ impl<'a> Sweep<'a> {
                 closed: l.closed,
             })
             .collect();
+        // Minimum achievable volume: from the forward pathway's last shape, on past it.
+        let (mut min_volume_dv, mut min_volume_stop) = (None, None);
+        if ctx.min_volume {
+            if let (Some(last), Some(x_last)) = (fwd.steps.last(), fwd.all_shapes.last()) {
+                if last.report.converged {
+                    let mut o = self.options(vec![last.dv], vec![]);
+                    o.to_min_volume = Some(pathway::MinVolumeOptions {
+                        step: h,
+                        ..Default::default()
+                    });
+                    let mv = self.branch_run("min-volume", &model, x_last, &o, &mut skipped);
+                    if let Some(r) = mv.and_then(|p| p.min_volume) {
+                        min_volume_dv = Some(r.dv_min);
+                        min_volume_stop = Some(format!("{:?}", r.stopped_by));
+                    }
+                }
+            }
+        }
         let result = PointResult {
             stamp: stamp(ctx, p),
             pollen_version: env!("CARGO_PKG_VERSION").into(),
@@ -703,6 +741,8 @@ impl<'a> Sweep<'a> {
             symmetry_breaking_dv,
             symmetry_floor: floor,
             reached_dv,
+            min_volume_dv,
+            min_volume_stop,
             cn: d.symmetry.cn,
             mirror: d.symmetry.mirror,
             n_closed: d.closure.n_closed,
@@ -822,7 +862,16 @@ fn write_point(plan: &PhasePlan, p: &PointSpec, r: &PointResult) -> Result<()> {
     let dir = point_dir(plan, p);
     std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
     let path = dir.join("point.json");
-    let bytes = rundir::json_bytes_finite(&path, r, &["energy_gap", "symmetry_breaking_dv"])?;
+    let bytes = rundir::json_bytes_finite(
+        &path,
+        r,
+        &[
+            "energy_gap",
+            "symmetry_breaking_dv",
+            "min_volume_dv",
+            "min_volume_stop",
+        ],
+    )?;
     rundir::write_atomic(&path, &bytes)
 }
 
@@ -944,6 +993,7 @@ pub fn run(
 /// Columns of [`Row`] that may be empty.
 const ROW_NULLABLE: &[&str] = &[
     "energy_gap",
+    "min_volume_dv",
     "symmetry_breaking_dv",
     "e_forward",
     "e_backward",
@@ -968,6 +1018,8 @@ pub struct Row {
     pub intersections: usize,
     pub seconds: f64,
     pub reached_dv: f64,
+    #[serde(default)]
+    pub min_volume_dv: Option<f64>,
     pub branch: String,
     pub branches_disagree: bool,
     pub eq_size: f64,
@@ -1005,6 +1057,7 @@ impl From<&PointResult> for Row {
             intersections: r.intersections,
             seconds: r.seconds,
             reached_dv: r.reached_dv,
+            min_volume_dv: r.min_volume_dv,
             branch: r.branch.clone(),
             branches_disagree: r.branches_disagree,
             eq_size: r.eq_size,
@@ -1254,6 +1307,15 @@ gamma = [1000, 7000]
         assert!(plan(&bad_f).contains("1.5"), "{}", plan(&bad_f));
         let repeated = SCENE.replace("f = [0.01, 0.1]", "f = [0.1, 0.1]");
         assert!(plan(&repeated).contains("repeats"));
+        let no_contact = SCENE.replace(
+            "dv = 0.35\n",
+            "dv = 0.35\ncontact = false\nmin_volume = true\n",
+        );
+        assert!(
+            plan(&no_contact).contains("needs contact"),
+            "{}",
+            plan(&no_contact)
+        );
     }
 
     /// A whole (tiny) diagram: every point converges, is classified, the CSVs are complete and

@@ -439,6 +439,7 @@ mod tests {
             intersections: 0,
             seconds: 1.0,
             reached_dv: 0.35,
+            min_volume_dv: None,
             branch: "forward".into(),
             branches_disagree: !converged,
             eq_size: 0.8,
