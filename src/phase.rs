@@ -448,13 +448,7 @@ pub struct PointResult {
 
 /// Stamp of a point: a hash of the context, (f, gamma) and the package version (hex).
 pub fn stamp(ctx: &PhaseContext, p: &PointSpec) -> String {
-    let json = serde_json::to_string(&(ctx, p)).unwrap_or_default();
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for b in json.bytes().chain(env!("CARGO_PKG_VERSION").bytes()) {
-        h ^= b as u64;
-        h = h.wrapping_mul(0x0000_0100_0000_01b3);
-    }
-    format!("{h:016x}")
+    crate::scene::stamp_of(&serde_json::to_string(&(ctx, p)).unwrap_or_default())
 }
 
 /// Volumes from `a` to `b` (inclusive) in steps of `h`, either direction, rounded to 12

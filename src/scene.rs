@@ -316,13 +316,17 @@ impl Scene {
 
 /// Stamp of a resolved fold: a hash of its spec and the package version (hex).
 pub fn stamp(spec: &FoldSpec) -> String {
-    let json = serde_json::to_string(spec).unwrap_or_default();
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for b in json.bytes().chain(env!("CARGO_PKG_VERSION").bytes()) {
-        h ^= b as u64;
-        h = h.wrapping_mul(0x0000_0100_0000_01b3);
-    }
-    format!("{h:016x}")
+    stamp_of(&serde_json::to_string(spec).unwrap_or_default())
+}
+
+/// FNV-1a (64 bits, hex) of `json` followed by the package version: the stamp of a resolved
+/// spec, shared by fold runs and phase-diagram points.
+pub(crate) fn stamp_of(json: &str) -> String {
+    let bytes: Vec<u8> = json
+        .bytes()
+        .chain(env!("CARGO_PKG_VERSION").bytes())
+        .collect();
+    format!("{:016x}", crate::render::fnv1a64(&bytes))
 }
 
 /// True if `spec.out` holds a complete run whose stamp equals `stamp`, with every shape file the
