@@ -1173,19 +1173,21 @@ pub fn write_outputs(
 
 /// Read a diagram's CSV.
 pub fn read_csv(path: &Path) -> Result<Vec<Row>> {
-    let mut r = csv::Reader::from_path(path)
-        .map_err(|e| Error::Mismatch(format!("{}: {e}", path.display())))?;
-    r.deserialize()
-        .map(|row| row.map_err(|e| Error::Mismatch(format!("{}: {e}", path.display()))))
-        .collect()
+    read_rows(path)
 }
 
 /// Read a diagram's sections CSV.
 pub fn read_sections(path: &Path) -> Result<Vec<SectionRow>> {
-    let mut r = csv::Reader::from_path(path)
-        .map_err(|e| Error::Mismatch(format!("{}: {e}", path.display())))?;
-    r.deserialize()
-        .map(|row| row.map_err(|e| Error::Mismatch(format!("{}: {e}", path.display()))))
+    read_rows(path)
+}
+
+/// Every row of a CSV file, deserialized; errors name the file.
+fn read_rows<T: serde::de::DeserializeOwned>(path: &Path) -> Result<Vec<T>> {
+    let named = |e: csv::Error| Error::Mismatch(format!("{}: {e}", path.display()));
+    csv::Reader::from_path(path)
+        .map_err(named)?
+        .deserialize()
+        .map(|row| row.map_err(named))
         .collect()
 }
 

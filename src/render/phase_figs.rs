@@ -286,7 +286,7 @@ pub const REGIME_MAP_SIZE: (u32, u32) = (1100, 420);
 impl Draw for RegimeMap {
     fn draw<DB: DrawingBackend>(&self, area: &DrawingArea<DB, Shift>) -> Result<()> {
         ensure_font();
-        let (w, h) = area.dim_in_pixel();
+        let h = area.dim_in_pixel().1;
         let (body, legend) = area.split_vertically(h - 50);
         let n = self.panels.len().max(1);
         for (panel, (title, data)) in body.split_evenly((1, n)).iter().zip(&self.panels) {
@@ -360,7 +360,6 @@ impl Draw for RegimeMap {
                 Pos::new(HPos::Left, VPos::Bottom),
             )?;
         }
-        let _ = w;
         draw_legend(&legend, (60, 4))
     }
 }
