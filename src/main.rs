@@ -244,6 +244,13 @@ struct FoldArgs {
     /// pass through itself).
     #[arg(long)]
     no_contact: bool,
+    /// Switch the area barrier off (the paper's Eq. 1 alone: a very soft, compressed aperture
+    /// can then crush a triangle, where the energy is not smooth; see pollen::model::barrier).
+    #[arg(long)]
+    no_area_barrier: bool,
+    /// Area-barrier threshold: faces below this fraction of their rest area are pushed back.
+    #[arg(long, default_value_t = pollen::model::barrier::DEFAULT_AREA_BARRIER)]
+    area_barrier: f64,
     /// Contact pairs within this many rings of each other are excluded (see pollen::contact).
     #[arg(long, default_value_t = ContactOptions::default().exclude_rings)]
     contact_exclude_rings: usize,
@@ -486,6 +493,7 @@ fn run(cli: Cli) -> Result<()> {
                         max_dv: a.max_dv,
                         ..Default::default()
                     }),
+                    area_barrier: (!a.no_area_barrier).then_some(a.area_barrier),
                     ..Default::default()
                 },
                 seed_shape: a.seed_shape,

@@ -85,6 +85,12 @@ pub struct PathwayOptions {
     /// (module docs); None (default) stops at the last requested volume.
     #[serde(default)]
     pub to_min_volume: Option<MinVolumeOptions>,
+    /// Threshold s_hat of the area barrier ([`crate::model::barrier`]) of the model the pathway
+    /// runs on; None switches it off (the paper's bare Eq. 1). Default on with
+    /// [`crate::model::barrier::DEFAULT_AREA_BARRIER`]; a run.json written before the barrier
+    /// existed reads as None (those runs had none). [`run`] refuses a model built otherwise.
+    #[serde(default)]
+    pub area_barrier: Option<f64>,
 }
 
 /// The step-halving search for the minimum achievable volume (see the module docs).
@@ -187,6 +193,7 @@ impl Default for PathwayOptions {
             stop_after_failures: 3,
             contact: Some(ContactOptions::default()),
             to_min_volume: None,
+            area_barrier: Some(crate::model::barrier::DEFAULT_AREA_BARRIER),
         }
     }
 }
@@ -397,6 +404,13 @@ pub fn run(
     keep_all: bool,
     mut progress: impl FnMut(&Step, usize, usize),
 ) -> Result<Pathway> {
+    if model.area_barrier != o.area_barrier {
+        return Err(Error::Mismatch(format!(
+            "the model's area barrier {:?} is not the pathway's {:?} (build the model with \
+             Model::with_area_barrier)",
+            model.area_barrier, o.area_barrier
+        )));
+    }
     // A decreasing list is a backward sweep from `x0` (one volume is a forward "sweep").
     let first = if o.dv.len() > 1 && o.dv[1] < o.dv[0] {
         check_monotone(&o.dv, false)?;

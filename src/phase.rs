@@ -103,6 +103,14 @@ pub struct PhaseSpec {
     /// (the SI does this for n = 1; needs contact). Default false.
     #[serde(default)]
     pub min_volume: bool,
+    /// Area-barrier threshold s_hat ([`crate::model::barrier`]); default
+    /// [`crate::model::barrier::DEFAULT_AREA_BARRIER`], 0 switches the barrier off.
+    #[serde(default = "default_area_barrier")]
+    pub area_barrier: f64,
+}
+
+fn default_area_barrier() -> f64 {
+    crate::model::barrier::DEFAULT_AREA_BARRIER
 }
 
 fn default_true() -> bool {
@@ -186,6 +194,9 @@ pub struct PhaseContext {
     /// false, so that stamps of diagrams without it are those from before the option existed.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub min_volume: bool,
+    /// Area-barrier threshold of every sweep (None: off; see [`crate::model::barrier`]).
+    #[serde(default)]
+    pub area_barrier: Option<f64>,
 }
 
 /// One grid point to solve.
@@ -347,6 +358,16 @@ impl PhaseScene {
                 f_seed: fs_sorted[0],
                 contact: p.contact,
                 min_volume: p.min_volume,
+                area_barrier: match p.area_barrier {
+                    0.0 => None,
+                    t if t.is_finite() && t > 0.0 && t < 1.0 => Some(t),
+                    t => {
+                        return Err(err(format!(
+                            "[phase] area_barrier = {t}: the threshold is a fraction of the rest \
+                             area in (0, 1), or 0 for no barrier"
+                        )))
+                    }
+                },
             },
             points,
             out: data.join(&self.name),
@@ -413,6 +434,12 @@ pub struct PointResult {
     pub energy: f64,
     pub e_stretch: f64,
     pub e_bend: f64,
+    /// Area-barrier energy of the answer (included in `energy`, the minimized objective less
+    /// contact) and the faces inside the barrier's range (0: the barrier does not act).
+    #[serde(default)]
+    pub e_barrier: f64,
+    #[serde(default)]
+    pub barrier_faces: usize,
     /// Name of the branch that is the answer.
     pub branch: String,
     /// Distinct branches among the converged ones.
@@ -496,6 +523,7 @@ impl<'a> Sweep<'a> {
         if !self.ctx.contact {
             o.contact = None;
         }
+        o.area_barrier = self.ctx.area_barrier;
         o
     }
 
@@ -539,7 +567,8 @@ impl<'a> Sweep<'a> {
                 gamma: p.gamma,
                 f: p.f,
             },
-        )?;
+        )?
+        .with_area_barrier(ctx.area_barrier)?;
         let j0 = round12(dv - b.jitter_span);
         let s0 = round12(b.symmetric_from);
         // Forward: every step's shape is kept for the C_n series.
@@ -728,6 +757,8 @@ impl<'a> Sweep<'a> {
             energy: parts.total(),
             e_stretch: parts.stretch,
             e_bend: parts.bend,
+            e_barrier: parts.barrier,
+            barrier_faces: model.barrier_active_faces(x_best),
             branch: branches[best].name.clone(),
             n_branches,
             energy_gap,
@@ -1025,6 +1056,12 @@ pub struct Row {
     pub e_backward: Option<f64>,
     pub e_jitter_min: Option<f64>,
     pub e_symmetric: Option<f64>,
+    /// Area-barrier energy of the answer and its faces in the barrier's range (0: the answer
+    /// is a minimum of Eq. 1 alone, contact aside; see [`crate::model::barrier`]).
+    #[serde(default)]
+    pub e_barrier: f64,
+    #[serde(default)]
+    pub barrier_faces: usize,
 }
 
 impl From<&PointResult> for Row {
@@ -1063,6 +1100,8 @@ impl From<&PointResult> for Row {
             e_backward: e(&|n| n == "backward"),
             e_jitter_min: e(&|n| n.starts_with("jitter")),
             e_symmetric: e(&|n| n == "symmetric"),
+            e_barrier: r.e_barrier,
+            barrier_faces: r.barrier_faces,
         }
     }
 }

@@ -158,6 +158,18 @@ pub struct Row {
     pub contact_rebuilds: usize,
     #[serde(default)]
     pub contact_swept_checks: usize,
+    /// Area-barrier energy E_b/rho_ex at the solution ([`crate::model::barrier`]; not part of
+    /// `energy`, which stays elastic: the minimized objective is `energy + e_barrier +
+    /// e_contact`). 0 unless a face has shrunk below the barrier's threshold.
+    #[serde(default)]
+    pub e_barrier: f64,
+    /// Faces inside the area barrier's range at the solution (0 = the barrier does not act and
+    /// the shape is a minimum of the paper's Eq. 1 alone, contact aside).
+    #[serde(default)]
+    pub barrier_faces: usize,
+    /// Smallest face area over its rest area at the solution.
+    #[serde(default, serialize_with = "empty_if_none")]
+    pub area_ratio_min: Option<f64>,
     /// Folding regime ([`crate::analysis::classify`]): closed, open or asymmetric.
     #[serde(default, serialize_with = "empty_if_none")]
     pub regime: Option<Regime>,
@@ -278,7 +290,7 @@ pub fn rows(model: &Model, path: &Pathway, shapes: &[Vec<f64>]) -> Vec<Row> {
             Row {
                 direction: s.direction.name().into(),
                 dv: s.dv,
-                energy: r.energy.total(),
+                energy: r.energy.elastic(),
                 e_stretch: r.energy.stretch,
                 e_bend: r.energy.bend,
                 vol_err: r.vol_err,
@@ -307,6 +319,9 @@ pub fn rows(model: &Model, path: &Pathway, shapes: &[Vec<f64>]) -> Vec<Row> {
                 safe_step_cuts: r.safe_step_cuts,
                 contact_rebuilds: r.contact_rebuilds,
                 contact_swept_checks: r.contact_swept_checks,
+                e_barrier: r.energy.barrier,
+                barrier_faces: model.barrier_active_faces(x),
+                area_ratio_min: Some(model.min_area_ratio(x).0),
                 regime: None,
                 aperture_length: None,
                 strain_min: None,
@@ -604,6 +619,7 @@ const RUN_JSON_NULLABLE: &[&str] = &[
     "symmetry_floor",
     "contact",
     "to_min_volume",
+    "area_barrier",
     "min_volume",
     "closure_dv",
     "first_contact_dv",

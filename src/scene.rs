@@ -65,6 +65,30 @@ pub struct SceneMesh {
     pub seed: u64,
 }
 
+/// The volumes of `coarse` within the range of `own` (in `own`'s direction), with `own`'s first
+/// and last volumes included.
+fn clip_volumes(coarse: &[f64], own: &[f64]) -> Vec<f64> {
+    let (Some(&first), Some(&last)) = (own.first(), own.last()) else {
+        return coarse.to_vec();
+    };
+    let (lo, hi) = (first.min(last), first.max(last));
+    let mut v: Vec<f64> = coarse
+        .iter()
+        .copied()
+        .filter(|x| *x >= lo - 1e-9 && *x <= hi + 1e-9)
+        .collect();
+    for e in [first, last] {
+        if !v.iter().any(|x| (x - e).abs() < 1e-9) {
+            v.push(e);
+        }
+    }
+    v.sort_by(|a, b| a.total_cmp(b));
+    if last < first {
+        v.reverse();
+    }
+    v
+}
+
 fn default_seed() -> u64 {
     crate::study::MESH_SEED
 }
@@ -112,6 +136,9 @@ pub struct RunSpec {
     /// Continue past the last volume to the minimum achievable one
     /// ([`crate::pathway::MinVolumeOptions`] defaults).
     pub to_min_volume: Option<bool>,
+    /// Area-barrier threshold s_hat ([`crate::model::barrier`]; default
+    /// [`crate::model::barrier::DEFAULT_AREA_BARRIER`], 0 switches the barrier off).
+    pub area_barrier: Option<f64>,
 }
 
 /// An (f, gamma) grid: one run per pair, named `f<f>_g<gamma>`.
@@ -230,11 +257,20 @@ impl Scene {
             let gamma = pick(&r.gamma, &d.gamma)
                 .ok_or_else(|| err(format!("run '{name}' has no gamma")))?;
             let f = pick(&r.f, &d.f).ok_or_else(|| err(format!("run '{name}' has no f")))?;
-            let dv_text = if quick { self.quick.dv.clone() } else { None }
-                .or(r.dv.clone())
-                .or(d.dv.clone())
-                .unwrap_or("0:0.35:0.01".into());
-            let dv = parse_volumes(&dv_text).map_err(|e| err(format!("run '{name}': {e}")))?;
+            let own_text =
+                r.dv.clone()
+                    .or(d.dv.clone())
+                    .unwrap_or("0:0.35:0.01".into());
+            let own = parse_volumes(&own_text).map_err(|e| err(format!("run '{name}': {e}")))?;
+            // Quick mode's coarse list, kept within the run's own range (a run seeded from a
+            // saved shape starts where its own list starts), with the run's end points.
+            let dv = match (quick, &self.quick.dv) {
+                (true, Some(q)) => {
+                    let q = parse_volumes(q).map_err(|e| err(format!("quick.dv: {e}")))?;
+                    clip_volumes(&q, &own)
+                }
+                _ => own,
+            };
             let mut save: Vec<f64> = r.save.clone().or(d.save.clone()).unwrap_or_default();
             if r.save_last.or(d.save_last).unwrap_or(false) {
                 if let Some(&last) = dv.last() {
@@ -299,6 +335,11 @@ impl Scene {
                         .or(d.to_min_volume)
                         .unwrap_or(false)
                         .then(crate::pathway::MinVolumeOptions::default),
+                    area_barrier: match pick(&r.area_barrier, &d.area_barrier) {
+                        Some(0.0) => None,
+                        Some(t) => Some(t),
+                        None => Some(crate::model::barrier::DEFAULT_AREA_BARRIER),
+                    },
                     ..Default::default()
                 },
                 seed_shape: r
@@ -374,6 +415,23 @@ fn furthest_forward_dv(path: &Path) -> Option<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn quick_volumes_keep_a_seeded_runs_range() {
+        let coarse = parse_volumes("0:0.35:0.025").unwrap();
+        let own = parse_volumes("0.2:0.35:0.01").unwrap();
+        let v = clip_volumes(&coarse, &own);
+        assert_eq!(v.first().copied(), Some(0.2));
+        assert!((v.last().unwrap() - 0.35).abs() < 1e-12);
+        assert!(v.windows(2).all(|w| w[1] > w[0]));
+        let own = parse_volumes("0:0.2:0.01").unwrap();
+        let v = clip_volumes(&coarse, &own);
+        assert!(v[0] == 0.0 && (v.last().unwrap() - 0.2).abs() < 1e-12 && v.len() == 9);
+        let down = vec![0.38, 0.37, 0.36, 0.35];
+        let v = clip_volumes(&coarse, &down);
+        assert_eq!(v.first().copied(), Some(0.38));
+        assert!(v.windows(2).all(|w| w[1] < w[0]));
+    }
 
     #[test]
     fn scenes_resolve_with_defaults_quick_mode_and_grid() {

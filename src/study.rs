@@ -75,7 +75,8 @@ pub fn fold(
     spec.material.validate()?;
     pathway::check_volumes(&spec.pathway.dv)?;
     let (rest, topo, labels, source) = rest_mesh(&spec.mesh, &spec.apertures)?;
-    let model = Model::new(&rest, &topo, spec.material)?;
+    let model =
+        Model::new(&rest, &topo, spec.material)?.with_area_barrier(spec.pathway.area_barrier)?;
     let x0 = match &spec.seed_shape {
         Some(p) => {
             let s = ply::read(p)?;

@@ -13,7 +13,7 @@
 //! A collapsed face (|N| = 0) gives a non-finite energy: solvers treat that as a failed trial
 //! point (MODEL-NOTES 6), never as a value.
 
-use super::Model;
+use super::{barrier, Model};
 use crate::mesh::{add, cross, dot, scale, sub};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -23,11 +23,19 @@ use serde::{Deserialize, Serialize};
 pub struct EnergyParts {
     pub stretch: f64,
     pub bend: f64,
+    /// Area-barrier energy ([`super::barrier`]); 0 unless a face is below its threshold.
+    #[serde(default)]
+    pub barrier: f64,
 }
 
 impl EnergyParts {
-    /// Stretch + bend.
+    /// Stretch + bend + barrier: the energy the solvers minimize.
     pub fn total(&self) -> f64 {
+        self.stretch + self.bend + self.barrier
+    }
+
+    /// Stretch + bend: the elastic energy of the paper's Eq. 1 (what its numbers compare with).
+    pub fn elastic(&self) -> f64 {
         self.stretch + self.bend
     }
 }
@@ -38,6 +46,7 @@ impl std::ops::Add for EnergyParts {
         EnergyParts {
             stretch: self.stretch + o.stretch,
             bend: self.bend + o.bend,
+            barrier: self.barrier + o.barrier,
         }
     }
 }
@@ -160,7 +169,21 @@ impl Model {
                 self.rho[h] * one_minus_cos(c * c0 + s * s0, s * c0 - c * s0)
             })
             .sum();
-        EnergyParts { stretch, bend }
+        let barrier = match self.area_barrier {
+            Some(sh) => (0..self.faces.len())
+                .map(|f| {
+                    let p = self.faces[f].map(|v| load(x, v));
+                    let s = barrier::area_ratio(p, self.area0[f]);
+                    self.kappa_face[f] * barrier::profile(s, sh).0
+                })
+                .sum(),
+            None => 0.0,
+        };
+        EnergyParts {
+            stretch,
+            bend,
+            barrier,
+        }
     }
 
     /// Energy of the edges `er` and hinges `hr`, with their gradient added into `g`.
@@ -170,6 +193,7 @@ impl Model {
         g: &mut [f64],
         er: std::ops::Range<usize>,
         hr: std::ops::Range<usize>,
+        fr: std::ops::Range<usize>,
     ) -> EnergyParts {
         let mut stretch = 0.0;
         for e in er {
@@ -189,7 +213,25 @@ impl Model {
                 accumulate(g, *v, gv);
             }
         }
-        EnergyParts { stretch, bend }
+        let mut energy_barrier = 0.0;
+        if let Some(sh) = self.area_barrier {
+            for f in fr {
+                let fc = self.faces[f];
+                let p = fc.map(|v| load(x, v));
+                let (en, gr) = barrier::face_kernel(p, self.area0[f], sh, self.kappa_face[f]);
+                if en != 0.0 {
+                    energy_barrier += en;
+                    for (v, gv) in fc.iter().zip(gr) {
+                        accumulate(g, *v, gv);
+                    }
+                }
+            }
+        }
+        EnergyParts {
+            stretch,
+            bend,
+            barrier: energy_barrier,
+        }
     }
 
     /// Energy at `x` with its gradient written into `g` (overwritten). Uses the chunks of
@@ -200,20 +242,33 @@ impl Model {
         g.fill(0.0);
         let chunks = ws.bufs.len() + 1;
         if chunks == 1 {
-            return self.energy_grad_range(x, g, 0..self.edges.len(), 0..self.hinges.len());
+            return self.energy_grad_range(
+                x,
+                g,
+                0..self.edges.len(),
+                0..self.hinges.len(),
+                0..self.faces.len(),
+            );
         }
         let ne = self.edges.len();
         let nh = self.hinges.len();
+        let nf = self.faces.len();
         let range = |n: usize, c: usize| (n * c / chunks)..(n * (c + 1) / chunks);
         let (first, rest) = (g, &mut ws.bufs);
         let (e0, erest) = rayon::join(
-            || self.energy_grad_range(x, first, range(ne, 0), range(nh, 0)),
+            || self.energy_grad_range(x, first, range(ne, 0), range(nh, 0), range(nf, 0)),
             || {
                 rest.par_iter_mut()
                     .enumerate()
                     .map(|(c, buf)| {
                         buf.fill(0.0);
-                        self.energy_grad_range(x, buf, range(ne, c + 1), range(nh, c + 1))
+                        self.energy_grad_range(
+                            x,
+                            buf,
+                            range(ne, c + 1),
+                            range(nh, c + 1),
+                            range(nf, c + 1),
+                        )
                     })
                     .reduce(EnergyParts::default, |a, b| a + b)
             },

@@ -12,7 +12,7 @@
 //! eps [ e e^T + (1 - l0/l)(I - e e^T) ] with e the unit edge vector.
 
 use super::energy::load;
-use super::Model;
+use super::{barrier, Model};
 use crate::mesh::{cross, dot, sub};
 use num_dual::{hessian, Dual2SVec64, DualNum};
 use rayon::prelude::*;
@@ -261,6 +261,56 @@ impl Model {
                 }
             }
         }
+        self.add_barrier_hessian(x, kind, h);
+    }
+
+    /// Add the area barrier's 9x9 face blocks (only faces inside its range contribute). Exact:
+    /// forward-mode AD of [`barrier::face_energy_generic`]; Psd and Preconditioner: the
+    /// Gauss-Newton part kappa b''(s) grad s grad s^T, positive semidefinite since b'' > 0 below
+    /// the threshold.
+    fn add_barrier_hessian(&self, x: &[f64], kind: HessianKind, h: &mut SparseSym) {
+        let Some(sh) = self.area_barrier else {
+            return;
+        };
+        for (f, fc) in self.faces.iter().enumerate() {
+            let p = fc.map(|v| load(x, v));
+            let a0 = self.area0[f];
+            if barrier::area_ratio(p, a0) >= sh {
+                continue;
+            }
+            let kappa = self.kappa_face[f];
+            let m: [[f64; 9]; 9] = match kind {
+                HessianKind::Exact => {
+                    let local: [f64; 9] = std::array::from_fn(|k| p[k / 3][k % 3]);
+                    let xs = nalgebra::SVector::<f64, 9>::from(local);
+                    let (_, _, hm) = hessian(
+                        |v: nalgebra::SVector<Dual2SVec64<9>, 9>| {
+                            let arr: [Dual2SVec64<9>; 9] = std::array::from_fn(|k| v[k]);
+                            barrier::face_energy_generic(&arr, a0, sh, kappa)
+                        },
+                        &xs,
+                    );
+                    std::array::from_fn(|r| std::array::from_fn(|c| hm[(r, c)]))
+                }
+                HessianKind::Psd | HessianKind::Preconditioner => {
+                    let (s, ds) = barrier::area_ratio_grad(p, a0);
+                    let (_, _, d2b) = barrier::profile(s, sh);
+                    let g: [f64; 9] = std::array::from_fn(|k| ds[k / 3][k % 3]);
+                    let w = kappa * d2b;
+                    std::array::from_fn(|r| std::array::from_fn(|c| w * g[r] * g[c]))
+                }
+            };
+            for (r, &u) in fc.iter().enumerate() {
+                for (c, &v) in fc.iter().enumerate() {
+                    if u < v || (u == v && r == c) {
+                        let blk = std::array::from_fn(|a| {
+                            std::array::from_fn(|b| m[3 * r + a][3 * c + b])
+                        });
+                        h.add_block(u, v, blk);
+                    }
+                }
+            }
+        }
     }
 
     /// The 12x12 Hessian of hinge `hi`'s bending energy at `x`.
@@ -341,6 +391,96 @@ mod tests {
     use super::*;
     use crate::model::testutil::{perturbed, sphere_with_topology};
     use crate::model::{Material, Workspace};
+
+    /// A sphere with one face squeezed to about 5% of its rest area: the area barrier acts,
+    /// its gradient matches energy differences and its exact Hessian gradient differences, and
+    /// the Psd kind stays positive semidefinite on the barrier's block.
+    #[test]
+    fn area_barrier_derivatives_on_a_squeezed_face() {
+        let (m, t) = sphere_with_topology(1);
+        let model = Model::new(
+            &m,
+            &t,
+            Material {
+                gamma: 300.0,
+                f: 0.2,
+            },
+        )
+        .unwrap();
+        let mut x = perturbed(m.flat(), 0.01, 3);
+        // Move the third corner of face 0 towards the midpoint of its opposite edge.
+        let [i, j, k] = model.faces[0].map(|v| 3 * v as usize);
+        for d in 0..3 {
+            let mid = 0.5 * (x[i + d] + x[j + d]);
+            x[k + d] = mid + 0.05 * (x[k + d] - mid);
+        }
+        let (s_min, f_min) = model.min_area_ratio(&x);
+        assert_eq!(f_min, 0);
+        assert!(s_min < 0.08 && s_min > 0.0, "area ratio {s_min}");
+        assert_eq!(model.barrier_active_faces(&x), 1);
+        let e = model.energy(&x);
+        assert!(e.barrier > 0.0 && e.barrier.is_finite(), "{e:?}");
+        let off = model.clone().with_area_barrier(None).unwrap();
+        assert_eq!(off.energy(&x).barrier, 0.0);
+        assert_eq!(off.barrier_active_faces(&x), 0);
+        let n = x.len();
+        let mut ws = Workspace::with_chunks(&model, 1);
+        let mut g = vec![0.0; n];
+        let eg = model.energy_grad(&x, &mut g, &mut ws);
+        assert!((eg.total() - e.total()).abs() <= 1e-12 * e.total());
+        let gnorm = g.iter().map(|v| v * v).sum::<f64>().sqrt();
+        let step = 1e-7;
+        for c in 0..n {
+            let mut xp = x.clone();
+            let mut xm = x.clone();
+            xp[c] += step;
+            xm[c] -= step;
+            let fd = (model.energy(&xp).total() - model.energy(&xm).total()) / (2.0 * step);
+            assert!(
+                (fd - g[c]).abs() <= 1e-6 * gnorm,
+                "coordinate {c}: {fd} vs {}",
+                g[c]
+            );
+        }
+        let mut h = model.hessian_pattern();
+        model.assemble_hessian(&x, HessianKind::Exact, &mut h);
+        let dense = h.to_dense();
+        let step = 1e-6;
+        let (mut worst, mut scale) = (0.0f64, 0.0f64);
+        for c in 0..n {
+            let mut xp = x.clone();
+            let mut xm = x.clone();
+            xp[c] += step;
+            xm[c] -= step;
+            let mut gp = vec![0.0; n];
+            let mut gm = vec![0.0; n];
+            model.energy_grad(&xp, &mut gp, &mut ws);
+            model.energy_grad(&xm, &mut gm, &mut ws);
+            for r in 0..n {
+                let fd = (gp[r] - gm[r]) / (2.0 * step);
+                worst = worst.max((fd - dense[r * n + c]).abs());
+                scale = scale.max(dense[r * n + c].abs());
+            }
+        }
+        assert!(
+            worst / scale <= 1e-5,
+            "relative Hessian error {}",
+            worst / scale
+        );
+        // Psd kind: v^T H v >= 0 for the barrier's own directions (the rest is checked by the
+        // existing Psd test); here the full matrix of a shell whose only non-smooth part is the
+        // barrier must not be less positive than the barrier-free one.
+        let mut hp = model.hessian_pattern();
+        let mut hq = model.hessian_pattern();
+        model.assemble_hessian(&x, HessianKind::Psd, &mut hp);
+        off.assemble_hessian(&x, HessianKind::Psd, &mut hq);
+        let v: Vec<f64> = (0..n).map(|c| ((c * 7 + 3) % 11) as f64 - 5.0).collect();
+        let (mut yp, mut yq) = (vec![0.0; n], vec![0.0; n]);
+        hp.mul_vec(&v, &mut yp);
+        hq.mul_vec(&v, &mut yq);
+        let quad = |y: &[f64]| y.iter().zip(&v).map(|(a, b)| a * b).sum::<f64>();
+        assert!(quad(&yp) >= quad(&yq) - 1e-9 * quad(&yq).abs());
+    }
 
     #[test]
     fn exact_hessian_matches_gradient_differences() {

@@ -14,6 +14,7 @@
 //! products of the face normals) and of theta0, so the energy is smooth and periodic through
 //! theta - theta0 = +-pi and needs no atan2 in the hot loop.
 
+pub mod barrier;
 mod energy;
 mod hessian;
 mod volume;
@@ -88,6 +89,13 @@ pub struct Model {
     pub sin0: Vec<f64>,
     /// Per-hinge bending constants rho_IJ.
     pub rho: Vec<f64>,
+    /// Rest area A0 of every face (same order as `faces`).
+    pub area0: Vec<f64>,
+    /// Area-barrier constant kappa_f of every face (rho_ex units, [`barrier`] module docs).
+    pub kappa_face: Vec<f64>,
+    /// Threshold s_hat of the area barrier ([`barrier`]); None switches the term off (the
+    /// paper's bare Eq. 1). [`Model::new`] sets [`barrier::DEFAULT_AREA_BARRIER`].
+    pub area_barrier: Option<f64>,
     /// Rest positions, flat (x, y, z per vertex): the reference the contact term's edge length
     /// a and its rest-clearance check are taken from ([`crate::contact::Contact::from_model`]).
     pub x_rest: Vec<f64>,
@@ -156,6 +164,17 @@ impl Model {
         let cos0 = theta0.iter().map(|t| t.cos()).collect();
         let sin0 = theta0.iter().map(|t| t.sin()).collect();
         let a = l0.iter().sum::<f64>() / l0.len() as f64;
+        let mut area0 = Vec::with_capacity(rest.faces.len());
+        let mut kappa_face = Vec::with_capacity(rest.faces.len());
+        for (fi, fc) in rest.faces.iter().enumerate() {
+            let p = fc.map(|v| rest.positions[v as usize]);
+            let a0 = 0.5 * mesh::norm(mesh::cross(mesh::sub(p[1], p[0]), mesh::sub(p[2], p[0])));
+            if !(a0 > 0.0) {
+                return Err(Error::Mesh(format!("face {fi} has zero rest area")));
+            }
+            area0.push(a0);
+            kappa_face.push(soft(freg(fi as u32)) * (eps_ex * a0 + 1.0));
+        }
         let mut model = Model {
             n_vertices,
             r0,
@@ -172,6 +191,9 @@ impl Model {
             cos0,
             sin0,
             rho,
+            area0,
+            kappa_face,
+            area_barrier: Some(barrier::DEFAULT_AREA_BARRIER),
             x_rest: x.to_vec(),
         };
         model.v0 = model.volume(x);
@@ -182,6 +204,44 @@ impl Model {
             )));
         }
         Ok(model)
+    }
+
+    /// Set the area barrier's threshold s_hat (None: off, the paper's bare Eq. 1).
+    pub fn with_area_barrier(mut self, s_hat: Option<f64>) -> Result<Model> {
+        if let Some(t) = s_hat {
+            if !(t.is_finite() && t > 0.0 && t < 1.0) {
+                return Err(Error::param(
+                    "area_barrier",
+                    t,
+                    "the area-barrier threshold is a fraction of the rest area in (0, 1)",
+                ));
+            }
+        }
+        self.area_barrier = s_hat;
+        Ok(self)
+    }
+
+    /// Smallest face area over its rest area at `x` (1 at rest; the area barrier acts below its
+    /// threshold), with the face index.
+    pub fn min_area_ratio(&self, x: &[f64]) -> (f64, usize) {
+        self.faces
+            .iter()
+            .zip(&self.area0)
+            .enumerate()
+            .map(|(i, (fc, &a0))| (barrier::area_ratio(fc.map(|v| energy::load(x, v)), a0), i))
+            .fold((f64::INFINITY, 0), |a, b| if b.0 < a.0 { b } else { a })
+    }
+
+    /// Number of faces inside the area barrier's range at `x` (0 when the barrier is off).
+    pub fn barrier_active_faces(&self, x: &[f64]) -> usize {
+        let Some(sh) = self.area_barrier else {
+            return 0;
+        };
+        self.faces
+            .iter()
+            .zip(&self.area0)
+            .filter(|(fc, &a0)| barrier::area_ratio(fc.map(|v| energy::load(x, v)), a0) < sh)
+            .count()
     }
 
     /// Number of unknowns, 3 n_vertices.

@@ -450,6 +450,8 @@ mod tests {
             e_backward: None,
             e_jitter_min: None,
             e_symmetric: None,
+            e_barrier: 0.0,
+            barrier_faces: 0,
         }
     }
 

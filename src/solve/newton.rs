@@ -73,11 +73,17 @@ pub struct NewtonOptions {
     pub exact_preconditioner: bool,
     /// Precision of the stored Cholesky factor (default single: see [`super::precond`]).
     pub precond_precision: Precision,
-    /// Stop as stalled when max(kkt, vol_err) has not halved over this many iterations
+    /// Stop as stalled when, over this many iterations, max(kkt, vol_err) has not halved and
+    /// the objective has not dropped by more than `stall_energy_drop` (relative) either
     /// (default 50; 0: never). The converged solves of the paper-resolution pathways take at
     /// most 37 iterations in all (Fig. 2 pathway), so a window of 50 only cuts solves that
-    /// were going to hit `max_iterations`.
+    /// were going to hit `max_iterations`; the energy condition keeps a solve that is moving to
+    /// another branch (residual high, energy falling steadily) from being cut.
     pub stall_window: usize,
+    /// Relative objective drop over `stall_window` iterations that counts as progress
+    /// (default 1e-4: the transition of gamma 300, f 0.07 at Delta V/V0 = 0.30 on
+    /// (R0/a)^2 = 200 drops 2e-3 per 50 iterations while its residual stays near 0.4).
+    pub stall_energy_drop: f64,
 }
 
 impl Default for NewtonOptions {
@@ -93,6 +99,7 @@ impl Default for NewtonOptions {
             exact_preconditioner: false,
             precond_precision: Precision::Single,
             stall_window: 50,
+            stall_energy_drop: 1e-4,
         }
     }
 }
@@ -423,6 +430,7 @@ impl<'m> Newton<'m> {
         let mut it = 0usize;
         let mut fails = 0usize;
         let mut history: Vec<f64> = Vec::new();
+        let mut objective: Vec<f64> = Vec::new();
         let (stop, kkt, vol_err, mu, energy, e_contact) = loop {
             let e = model.energy_grad(x, &mut self.buf.g, &mut self.ws);
             let ec = Self::contact_grad(&mut self.contact, &mut self.t_contact, x, &mut self.buf.g);
@@ -444,12 +452,16 @@ impl<'m> Newton<'m> {
             // (a crushed aperture triangle makes the energy non-smooth there and Newton crawls
             // with kkt ~ 1; see MODEL-NOTES 6). Reported as stalled, never as converged.
             history.push(kkt.max(vol_err));
+            objective.push(e.total() + ec);
             if o.stall_window > 0 && history.len() > o.stall_window {
-                let past = history[history.len() - 1 - o.stall_window..history.len() - 1]
+                let k = history.len() - 1 - o.stall_window;
+                let past = history[k..history.len() - 1]
                     .iter()
                     .fold(f64::INFINITY, |a, &b| a.min(b));
-                let old = history[history.len() - 1 - o.stall_window];
-                if kkt.max(vol_err) > 0.5 * old && past >= 0.5 * old {
+                let old = history[k];
+                let (e_old, e_now) = (objective[k], e.total() + ec);
+                let moving = e_old - e_now > o.stall_energy_drop * e_old.abs().max(1.0);
+                if kkt.max(vol_err) > 0.5 * old && past >= 0.5 * old && !moving {
                     break (Stop::Stalled, kkt, vol_err, mu, e, ec);
                 }
             }
