@@ -149,7 +149,7 @@ pub struct PhaseGrid {
 
 /// Pixel size of a [`PhaseGrid`] with `nf` columns and `ng` rows.
 pub fn grid_size(nf: usize, ng: usize) -> (u32, u32) {
-    ((110 + 96 * nf as u32).max(600), 130 + 96 * ng as u32)
+    ((110 + 96 * nf as u32).max(600), 146 + 96 * ng as u32)
 }
 
 impl Draw for PhaseGrid {
@@ -201,6 +201,16 @@ impl Draw for PhaseGrid {
                     label.push('*');
                 }
                 text(&sub, &label, (3, 2), 11, Pos::new(HPos::Left, VPos::Top))?;
+                if r.barrier_faces > 0 {
+                    // Barrier-supported: the answer leans on the area barrier (not Eq. 1 alone).
+                    text(
+                        &sub,
+                        &format!("b{}", r.barrier_faces),
+                        (4, cell - 3),
+                        10,
+                        Pos::new(HPos::Left, VPos::Bottom),
+                    )?;
+                }
                 if !r.converged {
                     let c = RGBColor(0x40, 0x40, 0x40);
                     for seg in [
@@ -272,6 +282,13 @@ fn draw_legend<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, at: (i32, i32)
         (at.0, at.1 + 22),
         11,
         Pos::new(HPos::Left, VPos::Top),
+    )?;
+    text(
+        area,
+        "bN (dot in maps): N faces held by the area barrier",
+        (at.0, at.1 + 35),
+        11,
+        Pos::new(HPos::Left, VPos::Top),
     )
 }
 
@@ -281,13 +298,13 @@ pub struct RegimeMap {
 }
 
 /// Pixel size of [`RegimeMap`].
-pub const REGIME_MAP_SIZE: (u32, u32) = (1100, 420);
+pub const REGIME_MAP_SIZE: (u32, u32) = (1100, 432);
 
 impl Draw for RegimeMap {
     fn draw<DB: DrawingBackend>(&self, area: &DrawingArea<DB, Shift>) -> Result<()> {
         ensure_font();
         let h = area.dim_in_pixel().1;
-        let (body, legend) = area.split_vertically(h - 50);
+        let (body, legend) = area.split_vertically(h - 62);
         let n = self.panels.len().max(1);
         for (panel, (title, data)) in body.split_evenly((1, n)).iter().zip(&self.panels) {
             text(panel, title, (60, 8), 14, Pos::new(HPos::Left, VPos::Top))?;
@@ -331,6 +348,11 @@ impl Draw for RegimeMap {
                                     WHITE.stroke_width(1),
                                 ))
                                 .map_err(drawing_error("unconverged mark"))?;
+                        }
+                        if r.barrier_faces > 0 {
+                            panel
+                                .draw(&Circle::new((x0 + cw / 2, y0 + chh / 2), 2, WHITE.filled()))
+                                .map_err(drawing_error("barrier mark"))?;
                         }
                     }
                 }
