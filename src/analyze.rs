@@ -622,12 +622,26 @@ pub fn analyze_dir(dir: &Path) -> Result<AnalyzeReport> {
         )
     });
     let breaking = recomputed.unwrap_or(info.symmetry_breaking_dv);
+    // Run-level closure, from the n_closed column when every forward row has one.
+    let n_apertures = match info.apertures {
+        crate::aperture::ApertureSpec::None => 0,
+        _ => an.layout().n,
+    };
+    let closure = forward
+        .iter()
+        .all(|r| r.n_closed.is_some())
+        .then(|| closure_dv(forward.iter().map(|r| (r.dv, r.n_closed)), n_apertures));
     // run.json is patched in place (only these keys change, every other byte is kept: parsing
     // and rewriting the whole file could move other numbers by an ulp).
     let json = |v: Option<f64>| serde_json::to_string(&v).unwrap_or_else(|_| "null".into());
     let mut fields = vec![("symmetry_floor", json(Some(floor)))];
     if let Some(b) = recomputed {
         fields.push(("symmetry_breaking_dv", json(b)));
+    }
+    if let Some(c) = closure {
+        if info_text_has_key(&info_bytes, "closure_dv") {
+            fields.push(("closure_dv", json(c)));
+        }
     }
     let info_text = String::from_utf8_lossy(&info_bytes);
     let patched = rundir::patch_json_fields(&info_text, &fields).map_err(|e| {
@@ -661,6 +675,27 @@ pub fn analyze_dir(dir: &Path) -> Result<AnalyzeReport> {
         files_written: files.len(),
         seconds: start.elapsed().as_secs_f64(),
     })
+}
+
+/// First forward Delta V/V0 (rows in sweep order) at which all `n_apertures` apertures are
+/// closed; None if none is, or the grain has no apertures. The rule of [`crate::study::fold`]'s
+/// `closure_dv` (every aperture closed), read from the `n_closed` column.
+pub fn closure_dv(
+    rows: impl Iterator<Item = (f64, Option<usize>)>,
+    n_apertures: usize,
+) -> Option<f64> {
+    if n_apertures == 0 {
+        return None;
+    }
+    rows.into_iter()
+        .find(|(_, n)| *n == Some(n_apertures))
+        .map(|(dv, _)| dv)
+}
+
+/// Whether run.json (raw bytes) has a top-level-looking `"key":` (a run directory written
+/// before the key existed is left without it rather than patched).
+fn info_text_has_key(bytes: &[u8], key: &str) -> bool {
+    String::from_utf8_lossy(bytes).contains(&format!("\"{key}\":"))
 }
 
 /// The forward pathway.csv row of the run directory `dir` at Delta V/V0 = `dv` (within 1e-9),
@@ -1095,6 +1130,20 @@ mod tests {
         assert!(rundir::csv_bytes(p, &rows).is_ok());
         rows[1].h_max = Some(f64::NAN);
         assert!(rundir::csv_bytes(p, &rows).is_err());
+    }
+
+    #[test]
+    fn closure_is_the_first_row_with_every_aperture_closed() {
+        let rows = [
+            (0.3, Some(1)),
+            (0.31, Some(3)),
+            (0.32, Some(2)),
+            (0.33, Some(3)),
+        ];
+        assert_eq!(closure_dv(rows.iter().copied(), 3), Some(0.31));
+        assert_eq!(closure_dv(rows.iter().copied(), 4), None);
+        assert_eq!(closure_dv(rows.iter().copied(), 0), None);
+        assert_eq!(closure_dv([(0.1, None)].into_iter(), 3), None);
     }
 
     #[test]
