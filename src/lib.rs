@@ -24,6 +24,7 @@ pub mod rng;
 pub mod rundir;
 pub mod scene;
 pub mod solve;
+pub mod stability;
 pub mod study;
 pub mod vtk;
 

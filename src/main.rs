@@ -173,6 +173,24 @@ enum Cmd {
         #[arg(long)]
         data: Option<PathBuf>,
     },
+    /// Stability suite: extreme and stiff folds, each checked independently of the solver
+    /// (residuals, lowest tangent eigenvalue, NaN-free outputs), and the buckling of the
+    /// homogeneous shell against the thin-shell estimate. Writes cases.csv, steps.csv,
+    /// buckling.csv, table.md, stability.json; exit status 1 if a case shows a bug.
+    Stability {
+        /// Stability scene.
+        #[arg(default_value = "pipeline/stability.toml")]
+        scene: PathBuf,
+        /// Quick mode: the scene's [quick] subset on coarse meshes.
+        #[arg(long)]
+        quick: bool,
+        /// Only these cases (comma list; the buckling study only if the list names "buckling").
+        #[arg(long, value_delimiter = ',')]
+        only: Vec<String>,
+        /// Output directory (default data/stability, or data/quick/stability with --quick).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// Solver accuracy against run time (writes the CSVs), or with --figure its figure.
     Accuracy(AccuracyArgs),
     /// Time energy+gradient and Hessian assembly on a mesh.
@@ -637,8 +655,54 @@ fn run(cli: Cli) -> Result<()> {
             );
         }
         Cmd::Accuracy(a) => accuracy(a, cli.quiet)?,
+        Cmd::Stability {
+            scene,
+            quick,
+            only,
+            out,
+        } => stability(&scene, quick, &only, out, cli.quiet)?,
         Cmd::Bench { r2, repeats } => bench(r2, repeats)?,
         Cmd::Run { scene, quick, data } => run_scene(&scene, quick, data, cli.quiet)?,
+    }
+    Ok(())
+}
+
+/// `pollen stability`: run the suite, print the table, fail if a case shows a bug.
+fn stability(
+    path: &std::path::Path,
+    quick: bool,
+    only: &[String],
+    out: Option<PathBuf>,
+    quiet: bool,
+) -> Result<()> {
+    use pollen::stability::{run_suite, StabilityScene};
+    let scene = StabilityScene::read(path)?;
+    let out = out.unwrap_or_else(|| {
+        PathBuf::from(if quick {
+            "data/quick/stability"
+        } else {
+            "data/stability"
+        })
+    });
+    let report = run_suite(&scene, path, quick, only, &out, |line| {
+        if !quiet {
+            eprintln!("{line}");
+        }
+    })?;
+    for f in &report.files {
+        println!("{}", f.display());
+    }
+    let failures = report.failures();
+    if !failures.is_empty() {
+        bail!(
+            "{} case(s) show a bug or a failed expectation: {}",
+            failures.len(),
+            failures
+                .iter()
+                .map(|r| format!("{} ({}: {})", r.case, r.status, r.message))
+                .collect::<Vec<_>>()
+                .join("; ")
+        );
     }
     Ok(())
 }

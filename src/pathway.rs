@@ -424,6 +424,16 @@ pub fn run(
     if let Some(m) = &o.to_min_volume {
         m.validate()?;
     }
+    crate::scene::check_tolerances(&o.tolerances).map_err(|reason| {
+        Error::param(
+            "tolerances",
+            format!(
+                "kkt {:e}, volume {:e}",
+                o.tolerances.kkt, o.tolerances.volume
+            ),
+            reason,
+        )
+    })?;
     let mut solver = VolumeSolver::new(model, o.solver, o.tolerances)?;
     let mut path = Pathway::default();
     if let Some(co) = &o.contact {

@@ -215,9 +215,9 @@ impl PhaseScene {
     /// Read a phase scene and check that it resolves in both modes.
     pub fn read(path: &Path) -> Result<PhaseScene> {
         let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
-        let scene: PhaseScene = toml::from_str(&text).map_err(|e| Error::Scene {
+        let scene: PhaseScene = crate::scene::from_toml(&text).map_err(|reason| Error::Scene {
             path: path.into(),
-            reason: e.to_string().replace('\n', " "),
+            reason,
         })?;
         scene.plan(path, false, Path::new("data"))?;
         scene.plan(path, true, Path::new("data"))?;
@@ -315,6 +315,12 @@ impl PhaseScene {
         if !(b.energy_tol.is_finite() && b.energy_tol >= 0.0) {
             return Err(err(format!("energy_tol = {} must be >= 0", b.energy_tol)));
         }
+        crate::scene::check_r2("r2", r2).map_err(err)?;
+        crate::scene::check_tolerances(&Tolerances {
+            kkt: p.kkt_tol,
+            volume: p.vol_tol,
+        })
+        .map_err(err)?;
         let mut points = Vec::new();
         let mut fs_sorted = fs.clone();
         fs_sorted.sort_by(f64::total_cmp);

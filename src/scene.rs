@@ -144,9 +144,9 @@ impl Scene {
     /// Read and validate a scene file.
     pub fn read(path: &Path) -> Result<Scene> {
         let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
-        let scene: Scene = toml::from_str(&text).map_err(|e| Error::Scene {
+        let scene: Scene = from_toml(&text).map_err(|reason| Error::Scene {
             path: path.into(),
-            reason: e.to_string().replace('\n', " "),
+            reason,
         })?;
         if scene.run.is_empty() && scene.grid.is_none() {
             return Err(Error::Scene {
@@ -265,12 +265,37 @@ impl Scene {
                 .map_err(|e| err(format!("run '{name}': {e}")))?;
             // A run's own mesh size (convergence studies), scaled like the scene's in quick mode.
             let run_r2 = match r.r2.or(d.r2) {
-                Some(x) if !(x.is_finite() && x > 0.0) => {
-                    return Err(err(format!("run '{name}': r2 = {x} must be positive")))
+                Some(x) => {
+                    check_r2("r2", x).map_err(|e| err(format!("run '{name}': {e}")))?;
+                    x * r2 / self.mesh.r2
                 }
-                Some(x) => x * r2 / self.mesh.r2,
                 None => r2,
             };
+            check_r2("r2", run_r2).map_err(|e| err(format!("run '{name}': {e}")))?;
+            let tolerances = Tolerances {
+                kkt: pick(&r.kkt_tol, &d.kkt_tol).unwrap_or(1e-6),
+                volume: pick(&r.vol_tol, &d.vol_tol).unwrap_or(1e-10),
+            };
+            check_tolerances(&tolerances).map_err(|e| err(format!("run '{name}': {e}")))?;
+            let jitter = pick(&r.jitter, &d.jitter).unwrap_or(0.0);
+            if !(jitter.is_finite() && (0.0..1.0).contains(&jitter)) {
+                return Err(err(format!(
+                    "run '{name}': jitter = {jitter} must lie in [0, 1) edge lengths"
+                )));
+            }
+            let seed_shape = r
+                .seed_shape
+                .clone()
+                .or(d.seed_shape.clone())
+                .map(|p| data.join(p));
+            let to_min_volume = r.to_min_volume.or(d.to_min_volume).unwrap_or(false);
+            let contact = r.contact.or(d.contact).unwrap_or(true);
+            if to_min_volume && !contact {
+                return Err(err(format!(
+                    "run '{name}': to_min_volume needs contact = true (without self-contact the \
+                     shell passes through itself instead of stopping)"
+                )));
+            }
             let spec = FoldSpec {
                 apertures,
                 material,
@@ -281,37 +306,64 @@ impl Scene {
                 pathway: PathwayOptions {
                     dv,
                     backward: r.backward.or(d.backward).unwrap_or(false),
-                    jitter: pick(&r.jitter, &d.jitter).unwrap_or(0.0),
+                    jitter,
                     seed: r.seed.or(d.seed).unwrap_or(1),
                     solver,
-                    tolerances: Tolerances {
-                        kkt: pick(&r.kkt_tol, &d.kkt_tol).unwrap_or(1e-6),
-                        volume: pick(&r.vol_tol, &d.vol_tol).unwrap_or(1e-10),
-                    },
+                    tolerances,
                     save,
-                    contact: r
-                        .contact
-                        .or(d.contact)
-                        .unwrap_or(true)
-                        .then(crate::contact::ContactOptions::default),
-                    to_min_volume: r
-                        .to_min_volume
-                        .or(d.to_min_volume)
-                        .unwrap_or(false)
-                        .then(crate::pathway::MinVolumeOptions::default),
+                    contact: contact.then(crate::contact::ContactOptions::default),
+                    to_min_volume: to_min_volume.then(crate::pathway::MinVolumeOptions::default),
                     ..Default::default()
                 },
-                seed_shape: r
-                    .seed_shape
-                    .clone()
-                    .or(d.seed_shape.clone())
-                    .map(|p| data.join(p)),
+                seed_shape,
                 out: data.join(&self.name).join(&name),
             };
             out.push((name, spec));
         }
         Ok(out)
     }
+}
+
+/// Parse a scene's TOML text into `T`; the error is one line naming the line and column and
+/// what is wrong ("line 7, column 1: unknown field `bogus`, expected one of ..."), without
+/// the source excerpt the TOML parser adds.
+pub(crate) fn from_toml<T: serde::de::DeserializeOwned>(
+    text: &str,
+) -> std::result::Result<T, String> {
+    toml::from_str(text).map_err(|e: toml::de::Error| {
+        let what = e.message().split_whitespace().collect::<Vec<_>>().join(" ");
+        match e.span() {
+            Some(span) => {
+                let before = &text[..span.start.min(text.len())];
+                let line = before.matches('\n').count() + 1;
+                let column = before.len() - before.rfind('\n').map_or(0, |i| i + 1) + 1;
+                format!("line {line}, column {column}: {what}")
+            }
+            None => what,
+        }
+    })
+}
+
+/// Check a mesh size (R0/a)^2 named `name` against the sphere builder's range; the error is
+/// the reason, for the caller to place.
+pub(crate) fn check_r2(name: &str, r2: f64) -> std::result::Result<(), String> {
+    use crate::mesh::sphere::{MAX_R2, MIN_R2};
+    if !(r2.is_finite() && (MIN_R2..=MAX_R2).contains(&r2)) {
+        return Err(format!("{name} = {r2} must lie in [{MIN_R2}, {MAX_R2}]"));
+    }
+    Ok(())
+}
+
+/// Check solver tolerances: finite, positive (a residual of exactly 0 is below rounding) and
+/// kkt below 1 (the residual is relative, so 1 accepts anything).
+pub(crate) fn check_tolerances(t: &Tolerances) -> std::result::Result<(), String> {
+    if !(t.kkt.is_finite() && t.kkt > 0.0 && t.kkt < 1.0) {
+        return Err(format!("kkt_tol = {} must lie in (0, 1)", t.kkt));
+    }
+    if !(t.volume.is_finite() && t.volume > 0.0 && t.volume < 1.0) {
+        return Err(format!("vol_tol = {} must lie in (0, 1)", t.volume));
+    }
+    Ok(())
 }
 
 /// Stamp of a resolved fold: a hash of its spec and the package version (hex).
