@@ -28,7 +28,10 @@ FIGURES := $(FIG)/mesh.png $(FIG)/fig2.png $(FIG)/fig5.png \
 	$(FIG)/fig3.png $(FIG)/fig4.png $(FIG)/s-phase-n2.png $(FIG)/s-phase-n4.png \
 	$(FIG)/s-strain.png $(FIG)/s-area.png $(FIG)/s-aperture-shape.png $(FIG)/s-convergence.png
 
-.PHONY: figures quick test check bench stages convergence area aperture-shape phase fixtures validate-regimes
+.PHONY: figures quick test check bench stages convergence area aperture-shape phase fixtures validate-regimes stability
+
+# A recipe that fails removes its target, so a failed stage leaves nothing that looks complete.
+.DELETE_ON_ERROR:
 
 figures: $(FIGURES)
 
@@ -127,6 +130,14 @@ fixtures:
 validate-regimes: $(DATA)/regimes/.done
 	$(BIN) regime --dv 0.35 $(DATA)/regimes/g10000_f0.01=closed $(DATA)/regimes/g1000_f0.01=open \
 		$(DATA)/regimes/g7000_f0.1=asymmetric $(DATA)/regimes/g7000_f1=asymmetric
+
+# Stability suite (issue #7, section 3; src/stability.rs): stiff and extreme folds on coarse
+# meshes, each checked independently of the solver, and the buckling of the homogeneous shell
+# against the thin-shell estimate. Writes $(DATA)/stability/{cases,steps,buckling}.csv, table.md
+# and stability.json; fails if a case shows a bug. `make test` runs the [quick] subset.
+stability: $(DATA)/stability/table.md
+$(DATA)/stability/table.md: pipeline/stability.toml $(BIN)
+	$(BIN) $(QUIET) stability $< $(MODE) --out $(DATA)/stability
 
 check:
 	$(CARGO) fmt --all -- --check

@@ -815,7 +815,7 @@ fn run_scene(
         })
         .with_context(|| format!("scene {} run {name}", path.display()))?;
         bar.finish_and_clear();
-        std::fs::write(spec.out.join("stamp"), format!("{st}\n"))?;
+        pollen::rundir::write_atomic(&spec.out.join("stamp"), format!("{st}\n").as_bytes())?;
         eprintln!(
             "[{}/{}] {name}: {:.1} s{}",
             k + 1,
@@ -829,7 +829,7 @@ fn run_scene(
         );
         summary.push(format!("{name} {st} computed"));
     }
-    std::fs::write(&done, summary.join("\n") + "\n")?;
+    pollen::rundir::write_atomic(&done, (summary.join("\n") + "\n").as_bytes())?;
     Ok(())
 }
 
@@ -893,7 +893,7 @@ fn run_phase(
         rep.csv.display()
     );
     std::fs::create_dir_all(&plan.out)?;
-    std::fs::write(&done, format!("{}\n", rep.csv.display()))?;
+    pollen::rundir::write_atomic(&done, format!("{}\n", rep.csv.display()).as_bytes())?;
     Ok(())
 }
 

@@ -649,7 +649,30 @@ pub fn analysis_files(
     Ok(files)
 }
 
-/// Write the run directory `dir` atomically (temporary sibling, then rename).
+/// Remove the temporary directories `.<name>.partial-<pid>` that earlier runs writing `name`
+/// under `parent` left behind when they were killed, so a re-run after a failure starts clean.
+pub fn remove_partials(parent: &Path, name: &str) -> Result<()> {
+    let prefix = format!(".{name}.partial-");
+    let entries = match std::fs::read_dir(parent) {
+        Ok(e) => e,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(()),
+        Err(e) => return Err(Error::io(parent, e)),
+    };
+    for entry in entries.flatten() {
+        let file_name = entry.file_name();
+        let Some(rest) = file_name.to_str().and_then(|n| n.strip_prefix(&prefix)) else {
+            continue;
+        };
+        if !rest.is_empty() && rest.bytes().all(|b| b.is_ascii_digit()) {
+            let p = entry.path();
+            std::fs::remove_dir_all(&p).map_err(io(&p))?;
+        }
+    }
+    Ok(())
+}
+
+/// Write the run directory `dir` atomically (temporary sibling, then rename). Temporary
+/// directories of earlier, interrupted writes of the same directory are removed first.
 pub fn write(dir: &Path, out: &RunOutput) -> Result<()> {
     let parent = dir
         .parent()
@@ -662,9 +685,7 @@ pub fn write(dir: &Path, out: &RunOutput) -> Result<()> {
         .to_string_lossy()
         .to_string();
     let tmp = parent.join(format!(".{name}.partial-{}", std::process::id()));
-    if tmp.exists() {
-        std::fs::remove_dir_all(&tmp).map_err(io(&tmp))?;
-    }
+    remove_partials(parent, &name)?;
     std::fs::create_dir_all(tmp.join("shapes")).map_err(io(&tmp))?;
     ply::write(
         &tmp.join("rest.ply"),

@@ -235,6 +235,7 @@ impl Scene {
                 .or(d.dv.clone())
                 .unwrap_or("0:0.35:0.01".into());
             let dv = parse_volumes(&dv_text).map_err(|e| err(format!("run '{name}': {e}")))?;
+            crate::pathway::check_volumes(&dv).map_err(|e| err(format!("run '{name}': {e}")))?;
             let mut save: Vec<f64> = r.save.clone().or(d.save.clone()).unwrap_or_default();
             if r.save_last.or(d.save_last).unwrap_or(false) {
                 if let Some(&last) = dv.last() {

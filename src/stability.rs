@@ -1124,7 +1124,8 @@ fn summarize(
         .windows(2)
         .find(|w| w[0].converged && w[1].converged && buckled(w[0].asphericity, w[1].asphericity))
         .map(|w| &w[1]);
-    if let Some(b) = buckled_at {
+    let homogeneous = case.material.f == 1.0 || matches!(case.apertures, ApertureSpec::None);
+    if let (Some(b), true) = (buckled_at, homogeneous) {
         let last = conv.last().map(|c| c.inverted_regions).unwrap_or(0);
         notes.push(format!(
             "buckled by dv {} (asphericity {:.1e}); {} inverted region(s) at the last \
@@ -1719,6 +1720,14 @@ fn markdown(
 mod tests {
     use super::*;
 
+    /// A homogeneous sphere model at (R0/a)^2 = r2.
+    fn homogeneous(r2: f64, gamma: f64) -> (Mesh, Topology, Model) {
+        let rest = sphere::build(r2, 1.0, 1).unwrap();
+        let topo = Topology::new(&rest).unwrap();
+        let model = Model::new(&rest, &topo, Material { gamma, f: 1.0 }).unwrap();
+        (rest, topo, model)
+    }
+
     #[test]
     fn the_classical_estimate_is_two_sqrt_three_over_sqrt_gamma() {
         for g in [1000.0, 3000.0, 1e4] {
@@ -1727,5 +1736,142 @@ mod tests {
             let l = classical::critical_degree(g);
             assert!((l * (l + 1.0) - classical::gamma_continuum(g).sqrt()).abs() < 1e-9);
         }
+    }
+
+    #[test]
+    fn the_uneven_mesh_is_a_valid_convex_sphere_with_edge_ratio_above_three() {
+        let m = uneven_sphere(30.0, 1, 2.0).unwrap();
+        let topo = Topology::new(&m).unwrap();
+        let st = m.stats(&topo);
+        assert!(st.edge_max / st.edge_min > 3.0, "{st:?}");
+        assert!(m.volume() > 0.0);
+        let model = Model::new(
+            &m,
+            &topo,
+            Material {
+                gamma: 100.0,
+                f: 1.0,
+            },
+        )
+        .unwrap();
+        assert!(
+            model.theta0.iter().all(|t| *t > 0.0),
+            "every rest hinge convex"
+        );
+        assert!(
+            asphericity(&m.faces, m.flat()) < 1e-12,
+            "vertices on a sphere"
+        );
+        assert_eq!(inverted_regions(&m.faces, &topo.edges, m.flat()), 0);
+        let plain = sphere::build(30.0, 1.0, 1).unwrap();
+        let pt = Topology::new(&plain).unwrap();
+        let ps = plain.stats(&pt);
+        assert!(ps.edge_max / ps.edge_min < 2.0, "{ps:?}");
+    }
+
+    #[test]
+    fn a_pushed_in_cap_is_one_inverted_region() {
+        let (rest, topo, _) = homogeneous(60.0, 1000.0);
+        let mut x = rest.flat().to_vec();
+        // Mirror the cap z > 0.8 in the plane z = 0.8: a dimple.
+        for p in x.chunks_exact_mut(3) {
+            if p[2] > 0.8 {
+                p[2] = 1.6 - p[2];
+            }
+        }
+        assert_eq!(inverted_regions(&rest.faces, &topo.edges, &x), 1);
+        assert!(asphericity(&rest.faces, &x) > 0.02);
+        // Two caps, two regions.
+        for p in x.chunks_exact_mut(3) {
+            if p[2] < -0.8 {
+                p[2] = -1.6 - p[2];
+            }
+        }
+        assert_eq!(inverted_regions(&rest.faces, &topo.edges, &x), 2);
+    }
+
+    #[test]
+    fn the_second_order_check_sees_the_buckling_instability() {
+        // A uniformly compressed homogeneous sphere is a minimum well before the classical
+        // buckling volume and a saddle well past it (the rescaled sphere stays stationary up
+        // to the mesh's irregularity; the check does not need stationarity).
+        let gamma = 1000.0;
+        let (rest, _, model) = homogeneous(30.0, gamma);
+        let dv_c = classical::buckling_dv(gamma);
+        let at = |dv: f64| {
+            let s = (1.0 - dv).cbrt();
+            let x: Vec<f64> = rest.flat().iter().map(|c| c * s).collect();
+            let mut g = vec![0.0; model.dim()];
+            let mut gv = vec![0.0; model.dim()];
+            model.energy_grad(&x, &mut g, &mut Workspace::new(&model));
+            let v = model.volume_grad(&x, &mut gv);
+            let (_, mu) = kkt_residual(&model, &g, &gv, v);
+            lowest_tangent_eigenvalue(&model, &x, mu).unwrap()
+        };
+        let before = at(0.3 * dv_c);
+        let after = at(2.0 * dv_c);
+        eprintln!("before {before:?}, after {after:?}");
+        assert!(!before.is_saddle() && before.relative() > 0.0, "{before:?}");
+        assert!(after.is_saddle(), "{after:?}");
+        // At rest the six rigid motions are removed: the lowest mode is a bending one.
+        let rest_check = at(0.0);
+        assert!(rest_check.relative() > 1e-6, "{rest_check:?}");
+    }
+
+    #[test]
+    fn the_quick_suite_runs_clean() {
+        // The [quick] subset of pipeline/stability.toml (make test): coarse meshes, seconds.
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("pipeline/stability.toml");
+        let scene = StabilityScene::read(&path).unwrap();
+        let out = std::env::temp_dir().join(format!("pollen-stability-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&out);
+        let report = run_suite(&scene, &path, true, &[], &out, |l| eprintln!("{l}")).unwrap();
+        for c in &report.cases {
+            let r = &c.row;
+            assert!(
+                r.status == "converged" || r.status == "stopped",
+                "{}: {} {}",
+                r.case,
+                r.status,
+                r.message
+            );
+            assert!(!r.message.contains('\n'));
+            if r.status == "stopped" {
+                assert!(r.message.contains("Try "), "{}: {}", r.case, r.message);
+            }
+            assert!(r.max_kkt <= 1e-6 && r.max_vol_err <= 1e-10, "{r:?}");
+            assert_eq!(r.saddles, 0, "{r:?}");
+        }
+        let f1 = report
+            .cases
+            .iter()
+            .find(|c| c.row.case == "f1_dimple")
+            .unwrap();
+        assert_eq!(f1.row.status, "converged", "{:?}", f1.row);
+        let (rows, fit) = report.buckling.as_ref().expect("buckling study");
+        assert_eq!(rows.len(), 2);
+        for r in rows {
+            assert!(r.lambda_rel_last_spherical > 0.0, "{r:?}");
+            assert!(r.ratio > 0.5 && r.ratio < 1.3, "{r:?}");
+            assert_eq!(r.inverted_regions_after, 1, "{r:?}");
+        }
+        assert!((fit.exponent + 0.5).abs() < 0.15, "{fit:?}");
+        // No non-finite number in the CSVs (psi is a label: "inf" is the colpus).
+        for f in ["cases.csv", "steps.csv", "buckling.csv"] {
+            let mut r = csv::Reader::from_path(out.join(f)).unwrap();
+            let header = r.headers().unwrap().clone();
+            for rec in r.records() {
+                for (h, v) in header.iter().zip(rec.unwrap().iter()) {
+                    let bad = h != "psi" && v.parse::<f64>().is_ok_and(|x| !x.is_finite());
+                    assert!(!bad, "{f}: {h} = {v}");
+                }
+            }
+        }
+        for f in ["table.md", "stability.json"] {
+            assert!(!std::fs::read_to_string(out.join(f))
+                .unwrap()
+                .contains("NaN"));
+        }
+        std::fs::remove_dir_all(&out).unwrap();
     }
 }

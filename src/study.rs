@@ -40,13 +40,21 @@ pub fn rest_mesh(
         ),
         MeshInput::File(p) => (ply::read(p)?, MeshSource::File { path: p.clone() }),
     };
-    mesh.check_finite()?;
-    let topo = Topology::new(&mesh)?;
+    // Errors about a mesh read from a file name the file (the element is in the message).
+    let place = |e: Error| match input {
+        MeshInput::File(p) => Error::Ply {
+            path: p.clone(),
+            reason: e.to_string(),
+        },
+        MeshInput::Sphere { .. } => e,
+    };
+    mesh.check_finite().map_err(place)?;
+    let topo = Topology::new(&mesh).map_err(place)?;
     if mesh.volume() <= 0.0 {
-        return Err(Error::Mesh(
+        return Err(place(Error::Mesh(
             "enclosed volume is not positive: faces must be counter-clockwise seen from outside"
                 .into(),
-        ));
+        )));
     }
     let geometry = apertures.build()?;
     let labels = aperture::label(&mut mesh, geometry.as_ref());

@@ -314,3 +314,68 @@ fn fold_reports_contact_min_volume_and_regimes() {
         serde_json::from_slice(&std::fs::read(off.join("run.json")).unwrap()).unwrap();
     assert!(info["contact"].is_null() && info["pathway"]["contact"].is_null());
 }
+
+#[test]
+fn a_failed_stage_leaves_nothing_that_looks_complete_and_a_rerun_starts_clean() {
+    let dir = scratch("stage");
+    let data = dir.join("data");
+    // A seed shape of another topology: the stage's second run cannot start.
+    let other = dir.join("other.ply");
+    assert!(
+        pollen(&["mesh", "--r2", "15", "--out", other.to_str().unwrap()])
+            .status
+            .success()
+    );
+    let scene = |seed: &str| {
+        format!(
+            "name = \"st\"\n[mesh]\nr2 = 20.0\n[defaults]\ndv = \"0:0.05:0.05\"\n\
+             [[run]]\nname = \"a\"\ngamma = 1000\nf = 0.1\n\
+             [[run]]\nname = \"b\"\ngamma = 1000\nf = 0.2\n{seed}\n"
+        )
+    };
+    let path = dir.join("st.toml");
+    std::fs::write(
+        &path,
+        scene(&format!("seed_shape = \"{}\"", other.display())),
+    )
+    .unwrap();
+    // What an interrupted earlier run of b left behind.
+    let stage = data.join("st");
+    std::fs::create_dir_all(stage.join(".b.partial-4242/shapes")).unwrap();
+    std::fs::write(stage.join(".b.partial-4242/run.json"), "{").unwrap();
+    let run = || {
+        pollen(&[
+            "--quiet",
+            "run",
+            path.to_str().unwrap(),
+            "--data",
+            data.to_str().unwrap(),
+        ])
+    };
+    let o = run();
+    // Progress lines of the runs before it, then the error: one line naming the run.
+    let err = stderr(&o);
+    assert!(!o.status.success() && !err.contains("panicked"), "{err}");
+    let last = err.trim().lines().last().unwrap_or_default();
+    assert!(
+        last.starts_with("error: ") && last.contains("run b"),
+        "{err}"
+    );
+    assert!(!stage.join(".done").exists(), "a failed stage is not done");
+    assert!(!stage.join("b").exists(), "the failed run left a directory");
+    assert!(stage.join("a/run.json").exists() && stage.join("a/stamp").exists());
+    // Fixed and re-run: a is kept, b is computed, the leftovers are gone.
+    std::fs::write(&path, scene("")).unwrap();
+    let o = run();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let done = std::fs::read_to_string(stage.join(".done")).unwrap();
+    assert!(done.contains("a ") && done.contains("cached"), "{done}");
+    assert!(stage.join("b/run.json").exists());
+    let leftovers: Vec<String> = std::fs::read_dir(&stage)
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .map(|e| e.file_name().to_string_lossy().to_string())
+        .filter(|n| n.contains(".partial-") || n.contains(".tmp-"))
+        .collect();
+    assert!(leftovers.is_empty(), "{leftovers:?}");
+}
