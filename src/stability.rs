@@ -51,9 +51,13 @@
 //!
 //! [`buckling_study`] measures the first buckled volume for several gamma: a coarse sweep in
 //! steps of a tenth of the prediction finds the bracket, a fine sweep (steps of `fine` times
-//! the prediction) from the last spherical shape finds the jump. "Buckled" means the RMS
-//! radial deviation about the centroid ([`asphericity`]) exceeds [`BUCKLED_ASPHERICITY`] (a
-//! uniformly compressed mesh stays below 1e-4; a dimple is at 1e-2 and more). The exponent of
+//! the prediction) from the last spherical shape finds the jump. "Buckled" is the test
+//! [`buckled`]: the RMS distance from the best-fit sphere ([`asphericity`]) above
+//! [`BUCKLED_ASPHERICITY`] and more than [`BUCKLED_JUMP`] times that of the previous step (the
+//! spherical branch grows smoothly to a few 1e-3 at coarse resolution; the jump into a dimple
+//! goes to several 1e-2). A step that does not converge right after a converged sphere counts
+//! as the jump too (the solve into the dimple failed there; the dimple is taken from the next
+//! converged step). The exponent of
 //! Delta V_c against gamma is fitted by least squares in log-log.
 
 use crate::analyze;
