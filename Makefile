@@ -2,12 +2,17 @@
 #   make figures   every figure at the paper's resolution (the main job)
 #   make quick     the same figures on coarse meshes with coarse volume steps (figures/quick/)
 #   make test      rustfmt --check, clippy -D warnings, all tests (what CI runs)
+#   make test-slurm  a quick phase sweep through a real single-node Slurm cluster (root; CI runs it)
 # Each stage is `pollen run pipeline/<scene>.toml`; a run whose stamp (scene spec + version) is
 # unchanged is skipped, so a second `make figures` recomputes nothing. `make -j2` runs
 # independent stages on both cores.
 
 CARGO ?= cargo
-BIN := target/release/pollen
+# Cargo's output directory (CARGO_TARGET_DIR when set, as cargo itself does).
+TARGET_DIR := $(or $(CARGO_TARGET_DIR),target)
+BIN ?= $(TARGET_DIR)/release/pollen
+# test-slurm uses the test profile's binary (opt-level 3 too), which `make test` has built.
+DEV_BIN := $(TARGET_DIR)/debug/pollen
 SOURCES := $(shell find src -name '*.rs') Cargo.toml build.rs $(wildcard Cargo.lock)
 R2 ?= 592.4
 QUIET ?= --quiet
@@ -28,7 +33,7 @@ FIGURES := $(FIG)/mesh.png $(FIG)/fig2.png $(FIG)/fig5.png \
 	$(FIG)/fig3.png $(FIG)/fig4.png $(FIG)/s-phase-n2.png $(FIG)/s-phase-n4.png \
 	$(FIG)/s-strain.png $(FIG)/s-area.png $(FIG)/s-aperture-shape.png $(FIG)/s-convergence.png
 
-.PHONY: figures quick test check bench stages convergence area aperture-shape phase fixtures validate-regimes
+.PHONY: figures quick test test-slurm check bench stages convergence area aperture-shape phase fixtures validate-regimes
 
 figures: $(FIGURES)
 
@@ -134,6 +139,13 @@ check:
 
 test: check
 	$(CARGO) test
+
+# Slurm job arrays (src/sweep.rs) on a real single-node cluster: installs slurmctld, slurmd and
+# munge from Debian, runs the quick n = 3 sweep locally and as an array, compares, checks that a
+# failed task is reported, stops every daemon it started (tests/slurm/run.sh).
+test-slurm:
+	$(CARGO) build
+	bash tests/slurm/run.sh $(DEV_BIN)
 
 bench: $(BIN)
 	$(BIN) bench --r2 $(R2)

@@ -29,6 +29,10 @@ pub enum Error {
     /// A numerical failure (non-finite value, singular system) that the caller must not ignore.
     #[error("numerical failure: {0}")]
     Numerical(String),
+    /// A sweep directory (`pollen plan`, `run-task`, `collect`) is inconsistent: a plan made by
+    /// another version, a task index outside the plan, a result that does not belong to it.
+    #[error("sweep {dir}: {reason}")]
+    Sweep { dir: PathBuf, reason: String },
     /// An input/output failure, with the path it concerns. The cause is part of the message
     /// and deliberately not exposed as `source()`, so that error-chain printers (anyhow's
     /// `{:#}`) do not repeat it.

@@ -25,6 +25,7 @@ pub mod rundir;
 pub mod scene;
 pub mod solve;
 pub mod study;
+pub mod sweep;
 pub mod vtk;
 
 pub use error::{Error, Result};

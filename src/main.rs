@@ -173,6 +173,22 @@ enum Cmd {
         #[arg(long)]
         data: Option<PathBuf>,
     },
+    /// Plan a phase sweep as a Slurm job array: plan.json, tasks.tsv, sweep.sbatch, submit.sh.
+    Plan(PlanArgs),
+    /// Run one array task of a planned sweep; points already done are skipped.
+    RunTask {
+        /// Sweep directory written by `pollen plan`.
+        dir: PathBuf,
+        /// Array task index (in the script: $SLURM_ARRAY_TASK_ID).
+        #[arg(long)]
+        index: usize,
+    },
+    /// Merge a sweep's results into the diagram's CSVs, or list its missing and failed points
+    /// (and exit non-zero).
+    Collect {
+        /// Sweep directory written by `pollen plan`.
+        dir: PathBuf,
+    },
     /// Solver accuracy against run time (writes the CSVs), or with --figure its figure.
     Accuracy(AccuracyArgs),
     /// Time energy+gradient and Hessian assembly on a mesh.
@@ -182,6 +198,51 @@ enum Cmd {
         #[arg(long, default_value_t = 200)]
         repeats: usize,
     },
+}
+
+/// `pollen plan`: a phase scene as a Slurm array (see src/sweep.rs).
+#[derive(clap::Args)]
+struct PlanArgs {
+    /// Phase scene file (pipeline/phase_n*.toml).
+    scene: PathBuf,
+    /// Quick mode: the scene's [quick] overrides (coarse mesh, small grid).
+    #[arg(long)]
+    quick: bool,
+    /// Sweep directory to write (results already in it are kept).
+    #[arg(long)]
+    out: PathBuf,
+    /// Points per array task.
+    #[arg(long, default_value_t = 1)]
+    chunk: usize,
+    /// Array tasks running at once (sbatch --array=...%N).
+    #[arg(long)]
+    max_running: Option<usize>,
+    /// Rayon threads per task. The values depend on it: a local `pollen run` agrees with the
+    /// sweep when it runs with as many threads.
+    #[arg(long, default_value_t = 2)]
+    threads: usize,
+    /// CPUs per task (default: --threads).
+    #[arg(long)]
+    cpus_per_task: Option<usize>,
+    /// Wall-time limit per task (Slurm format).
+    #[arg(long, default_value = "01:00:00")]
+    time: String,
+    /// Memory per task (Slurm --mem).
+    #[arg(long, default_value = "2G")]
+    mem: String,
+    #[arg(long)]
+    partition: Option<String>,
+    #[arg(long)]
+    account: Option<String>,
+    /// Job name (default pollen-<scene>).
+    #[arg(long)]
+    job_name: Option<String>,
+    /// A further sbatch option for the script, e.g. --sbatch=--qos=short (repeatable).
+    #[arg(long = "sbatch", allow_hyphen_values = true)]
+    sbatch: Vec<String>,
+    /// The pollen binary as the compute nodes see it (default: this one).
+    #[arg(long)]
+    pollen: Option<PathBuf>,
 }
 
 #[derive(clap::Args)]
@@ -647,6 +708,9 @@ fn run(cli: Cli) -> Result<()> {
         Cmd::Accuracy(a) => accuracy(a, cli.quiet)?,
         Cmd::Bench { r2, repeats } => bench(r2, repeats)?,
         Cmd::Run { scene, quick, data } => run_scene(&scene, quick, data, cli.quiet)?,
+        Cmd::Plan(a) => plan_sweep(a)?,
+        Cmd::RunTask { dir, index } => run_task(&dir, index, cli.quiet)?,
+        Cmd::Collect { dir } => collect(&dir)?,
     }
     Ok(())
 }
@@ -838,6 +902,126 @@ fn run_phase(
     );
     std::fs::create_dir_all(&plan.out)?;
     std::fs::write(&done, format!("{}\n", rep.csv.display()))?;
+    Ok(())
+}
+
+/// `pollen plan`: write a sweep directory for a phase scene.
+fn plan_sweep(a: PlanArgs) -> Result<()> {
+    use pollen::sweep::{SweepOptions, SweepPlan};
+    let pollen_bin = match a.pollen {
+        Some(p) => p,
+        None => std::env::current_exe()
+            .and_then(|p| p.canonicalize())
+            .context("locating this pollen binary (pass --pollen)")?,
+    };
+    let opts = SweepOptions {
+        chunk: a.chunk,
+        max_running: a.max_running,
+        threads: a.threads,
+        cpus_per_task: a.cpus_per_task,
+        time: a.time,
+        mem: a.mem,
+        partition: a.partition,
+        account: a.account,
+        job_name: a.job_name,
+        extra: a.sbatch,
+        pollen: pollen_bin,
+    };
+    let plan = SweepPlan::from_scene(&a.scene, a.quick, opts)?;
+    plan.write(&a.out)?;
+    let waves: Vec<String> = plan
+        .wave_ranges()
+        .iter()
+        .map(|(x, y)| format!("{x}-{y}"))
+        .collect();
+    eprintln!(
+        "{}{}: {} points in {} array tasks (waves: tasks {}); submit with {}",
+        plan.scene,
+        if plan.quick { " (quick)" } else { "" },
+        plan.points.len(),
+        plan.tasks.len(),
+        waves.join(", then "),
+        a.out.join("submit.sh").display()
+    );
+    println!("{}", a.out.join("sweep.sbatch").display());
+    Ok(())
+}
+
+/// `pollen run-task`: one array task; exits non-zero if a point failed.
+fn run_task(dir: &std::path::Path, index: usize, quiet: bool) -> Result<()> {
+    use pollen::sweep::{self, FailPoint, Outcome, TaskOptions, FAIL_ENV};
+    let opts = TaskOptions {
+        fail: std::env::var(FAIL_ENV)
+            .map(|v| FailPoint::parse_list(&v))
+            .unwrap_or_default(),
+    };
+    let rep = sweep::run_task(dir, index, &opts, &|st| match st.outcome {
+        Outcome::Done if !quiet => {
+            eprintln!("{} ({}): done in {:.1} s", st.point, st.id, st.seconds)
+        }
+        Outcome::Done => {}
+        Outcome::Failed => eprintln!(
+            "{} ({}): FAILED after {:.1} s: {}",
+            st.point,
+            st.id,
+            st.seconds,
+            st.error.as_deref().unwrap_or("")
+        ),
+    })
+    .with_context(|| format!("task {index} of {}", dir.display()))?;
+    if !quiet && !rep.skipped.is_empty() {
+        eprintln!("done before, skipped: {}", rep.skipped.join(" "));
+    }
+    eprintln!(
+        "task {index}: {} computed, {} skipped, {} failed in {:.1} s",
+        rep.computed.len(),
+        rep.skipped.len(),
+        rep.failed.len(),
+        rep.seconds
+    );
+    if !rep.failed.is_empty() {
+        let names: Vec<&str> = rep.failed.iter().map(|(n, _)| n.as_str()).collect();
+        bail!(
+            "task {index}: {} point(s) failed: {}",
+            names.len(),
+            names.join(" ")
+        );
+    }
+    Ok(())
+}
+
+/// `pollen collect`: the diagram's CSVs, or the gaps on stdout and a non-zero exit.
+fn collect(dir: &std::path::Path) -> Result<()> {
+    let rep = pollen::sweep::collect(dir)?;
+    println!(
+        "{}: {} of {} points done (wall time {:.1} s from the first point's start to the last \
+         one's end; {:.1} s of point time)",
+        rep.scene, rep.done, rep.points, rep.sweep_seconds, rep.point_seconds
+    );
+    for g in &rep.gaps {
+        match &g.error {
+            Some(e) => println!("failed  task {}  {}  {}: {e}", g.task, g.point, g.id),
+            None => println!("missing task {}  {}  {}", g.task, g.point, g.id),
+        }
+    }
+    match &rep.csv {
+        Some(csv) => println!("{}", csv.display()),
+        None => {
+            let tasks: Vec<String> = rep.gap_tasks().iter().map(|t| t.to_string()).collect();
+            println!(
+                "to fill the gaps (done points are skipped): {}/submit.sh  (tasks {})",
+                dir.display(),
+                tasks.join(",")
+            );
+            let failed = rep.gaps.iter().filter(|g| g.error.is_some()).count();
+            bail!(
+                "{}: {} point(s) failed and {} missing; no CSV written",
+                dir.display(),
+                failed,
+                rep.gaps.len() - failed
+            );
+        }
+    }
     Ok(())
 }
 

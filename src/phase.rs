@@ -877,15 +877,34 @@ fn point_dir(plan: &PhasePlan, p: &PointSpec) -> PathBuf {
 
 /// A cached result whose stamp matches, if any.
 fn cached(plan: &PhasePlan, p: &PointSpec) -> Option<PointResult> {
-    let path = point_dir(plan, p).join("point.json");
-    let text = std::fs::read_to_string(path).ok()?;
-    let r: PointResult = serde_json::from_str(&text).ok()?;
-    (r.stamp == stamp(&plan.ctx, p)).then_some(r)
+    read_point_file(&point_dir(plan, p), &stamp(&plan.ctx, p))
 }
 
 fn write_point(plan: &PhasePlan, p: &PointSpec, r: &PointResult) -> Result<()> {
-    let dir = point_dir(plan, p);
-    std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
+    write_point_file(&point_dir(plan, p), r)
+}
+
+fn write_seed(sweep: &Sweep, plan: &PhasePlan, p: &PointSpec, x: &[f64]) -> Result<()> {
+    write_seed_file(sweep, &point_dir(plan, p), x)
+}
+
+fn read_seed(sweep: &Sweep, plan: &PhasePlan, p: &PointSpec) -> Option<Vec<f64>> {
+    read_seed_file(sweep, &point_dir(plan, p))
+}
+
+// ---- Point files by directory, shared with the cluster path ([`crate::sweep`]: its results
+// ---- live under `<sweep>/results/<id>/` instead of `<data>/<scene>/<point>/`).
+
+/// The `point.json` in `dir` if it is readable and carries `stamp`.
+pub fn read_point_file(dir: &Path, stamp: &str) -> Option<PointResult> {
+    let text = std::fs::read_to_string(dir.join("point.json")).ok()?;
+    let r: PointResult = serde_json::from_str(&text).ok()?;
+    (r.stamp == stamp).then_some(r)
+}
+
+/// Write `dir/point.json` atomically (full precision; NaN refused outside the nullable keys).
+pub fn write_point_file(dir: &Path, r: &PointResult) -> Result<()> {
+    std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
     let path = dir.join("point.json");
     let bytes = rundir::json_bytes_finite(
         &path,
@@ -900,24 +919,30 @@ fn write_point(plan: &PhasePlan, p: &PointSpec, r: &PointResult) -> Result<()> {
     rundir::write_atomic(&path, &bytes)
 }
 
-fn write_seed(sweep: &Sweep, plan: &PhasePlan, p: &PointSpec, x: &[f64]) -> Result<()> {
+/// Write a smallest-f point's seed shape `dir/seed.ply` (binary, so the f64 coordinates read
+/// back exactly), under a temporary name renamed into place.
+pub fn write_seed_file(sweep: &Sweep, dir: &Path, x: &[f64]) -> Result<()> {
     let mut m = sweep.rest.clone();
     for (q, c) in m.positions.iter_mut().zip(x.chunks_exact(3)) {
         *q = [c[0], c[1], c[2]];
     }
-    let dir = point_dir(plan, p);
-    std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
-    ply::write(
-        &dir.join("seed.ply"),
-        &m,
-        ply::PlyFormat::BinaryLittleEndian,
-    )
+    std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+    let path = dir.join("seed.ply");
+    let tmp = dir.join(format!(".seed.ply.tmp-{}", std::process::id()));
+    ply::write(&tmp, &m, ply::PlyFormat::BinaryLittleEndian)?;
+    std::fs::rename(&tmp, &path).map_err(|e| {
+        let _ = std::fs::remove_file(&tmp);
+        Error::io(&path, e)
+    })
 }
 
-fn read_seed(sweep: &Sweep, plan: &PhasePlan, p: &PointSpec) -> Option<Vec<f64>> {
-    let m = ply::read(&point_dir(plan, p).join("seed.ply")).ok()?;
+/// The seed shape `dir/seed.ply`, if it exists and has the sweep's faces.
+pub fn read_seed_file(sweep: &Sweep, dir: &Path) -> Option<Vec<f64>> {
+    let m = ply::read(&dir.join("seed.ply")).ok()?;
     (m.faces == sweep.rest.faces).then(|| m.flat().to_vec())
 }
+
+// ---- end of the point files shared with crate::sweep.
 
 /// Run a phase diagram: every point not yet done (in parallel over points; the smallest-f
 /// points first, since they seed the symmetric branches), then the CSVs and the provenance.
