@@ -2,3 +2,4 @@
 //! per job, as ripgrep does).
 
 mod cli;
+mod sweep;

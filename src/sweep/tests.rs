@@ -443,7 +443,10 @@ fn failures_are_recorded_listed_and_retried() {
     );
     let r3 = run_task(&dir, 3, &fail, &|_| {}).unwrap();
     assert!(r3.failed[0].1.contains("deliberate failure"));
-    // Task 1 never ran.
+    // Task 3 computed its seed point (task 1's) first; lose that result: a missing point.
+    let id1 = &plan.points[plan.tasks[1].points[0]].id;
+    assert!(done(&dir, &plan.points[plan.tasks[1].points[0]]).is_some());
+    std::fs::remove_dir_all(result_dir(&dir, id1)).unwrap();
     let rep = collect(&dir).unwrap();
     assert!(!rep.complete() && rep.csv.is_none());
     assert!(!dir.join("phase_tiny.csv").exists());
@@ -453,6 +456,7 @@ fn failures_are_recorded_listed_and_retried() {
         .map(|g| (g.task, g.error.is_some()))
         .collect();
     assert_eq!(gaps, [(0, true), (1, false), (2, true), (3, true)]);
+    assert_eq!(rep.gap_tasks(), [0, 1, 2, 3]);
     let st = read_status(&result_dir(&dir, &plan.points[plan.tasks[0].points[0]].id)).unwrap();
     assert_eq!((st.outcome, st.task), (Outcome::Failed, 0));
     // The resubmission retries the failed points and fills the gap.
