@@ -11,7 +11,9 @@ CARGO ?= cargo
 # Cargo's output directory (CARGO_TARGET_DIR when set, as cargo itself does).
 TARGET_DIR := $(or $(CARGO_TARGET_DIR),target)
 BIN ?= $(TARGET_DIR)/release/pollen
-# test-slurm uses the test profile's binary (opt-level 3 too), which `make test` has built.
+# test-slurm uses the binary `cargo test` builds (opt-level 3 too): after `make test` it costs
+# no build (a plain `cargo build` would rebuild the dependencies without the dev-dependencies'
+# features).
 DEV_BIN := $(TARGET_DIR)/debug/pollen
 SOURCES := $(shell find src -name '*.rs') Cargo.toml build.rs $(wildcard Cargo.lock)
 R2 ?= 592.4
@@ -144,7 +146,7 @@ test: check
 # munge from Debian, runs the quick n = 3 sweep locally and as an array, compares, checks that a
 # failed task is reported, stops every daemon it started (tests/slurm/run.sh).
 test-slurm:
-	$(CARGO) build
+	$(CARGO) test --no-run --quiet
 	bash tests/slurm/run.sh $(DEV_BIN)
 
 bench: $(BIN)

@@ -108,7 +108,7 @@ HOST=$(echo "$NODE" | sed -n 's/^NodeName=\([^ ]*\).*/\1/p')
 export SLURM_CONF=$S/slurm.conf
 cat > "$SLURM_CONF" <<EOF
 ClusterName=pollentest
-SlurmctldHost=$HOST
+SlurmctldHost=$HOST(127.0.0.1)
 SlurmUser=root
 SlurmdUser=root
 AuthType=auth/munge
@@ -133,7 +133,7 @@ JobAcctGatherType=jobacct_gather/none
 JobCompType=jobcomp/none
 MailProg=/bin/true
 ReturnToService=2
-$NODE State=UNKNOWN
+$NODE NodeAddr=127.0.0.1 State=UNKNOWN
 PartitionName=test Nodes=ALL Default=YES MaxTime=INFINITE State=UP
 EOF
 slurmctld -f "$SLURM_CONF"
@@ -195,7 +195,7 @@ SLURM_S=$(secs_since "$t")
 log "sweep through Slurm: $SLURM_S s (jobs ${SUBMITTED[*]}, from the first sbatch to an empty queue)"
 "$BIN" collect "$SWEEP"
 same_as_local
-log "collected CSV equals the local run (all columns but seconds; sections byte for byte)"
+log "check 1 passed: the collected CSV equals the local run (all columns but seconds; sections byte for byte)"
 
 # --- 3. gaps and a failed task ----------------------------------------------------------------
 id_of() { awk -F'\t' -v p="$1" '$4 == p { print $3 }' "$SWEEP/tasks.tsv"; }
@@ -220,12 +220,13 @@ grep -q "1 point(s) failed and 0 missing" "$WORK/collect.err" || die "collect's 
 [ -f "$SWEEP/results/$(id_of $GAP)/point.json" ] || die "the gap $GAP was not filled"
 # Only the two deleted points ran again: every other status is unchanged.
 (cd "$SWEEP/results" && sha256sum -c --quiet "$WORK/before.sha") || die "a finished point was recomputed"
-log "failed task reported by Slurm and by collect (non-zero exit); only the gaps were recomputed"
+log "checks 2, 3 passed: a failed task is FAILED in Slurm and listed by collect (non-zero exit); only the gaps were recomputed"
 
 # --- 4. the failed point resubmitted -----------------------------------------------------------
 submit
 wait_jobs 600 "${SUBMITTED[@]}"
 "$BIN" collect "$SWEEP"
 same_as_local
-log "resubmitted: complete and equal to the local run"
-echo "test-slurm: passed (local run $LOCAL_S s, Slurm sweep $SLURM_S s, 9 quick points)"
+log "check 4 passed: resubmitted, complete and equal to the local run"
+log "quick n = 3 sweep, 9 points: local run $LOCAL_S s, through Slurm $SLURM_S s"
+echo "test-slurm: 4 passed, 0 failed"
