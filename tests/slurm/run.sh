@@ -30,6 +30,8 @@ secs_since() { local d=$(( $(now_ms) - $1 )); printf '%d.%d' $((d / 1000)) $((d 
 T0=$(now_ms)
 log() { printf '[test-slurm %6s s] %s\n' "$(secs_since "$T0")" "$*"; }
 die() { log "FAIL: $*"; exit 1; }
+set -E
+trap 'log "FAIL: line $LINENO: $BASH_COMMAND exited $?"' ERR
 
 if [ "$(id -u)" != 0 ]; then
     die "needs root (installs packages, runs slurmctld/slurmd/munged as root)"
