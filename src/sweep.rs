@@ -28,8 +28,8 @@
 //! - **Threads.** The energy gradient is summed in one chunk per rayon thread
 //!   ([`crate::model::Workspace::new`]), so the last bits of every energy depend on the thread
 //!   count, and on the coarse quick meshes a chaotic branch search can turn those bits into a
-//!   different answer (measured: 1 thread against 2 changed E/rho_ex of one quick n = 3 point
-//!   from 5.28 to 3.67). The plan fixes the count (`threads`, default 2) and every task runs in
+//!   different answer (measured on the quick n = 3 diagram: 1 thread against 2 changed all 9
+//!   rows, f = 0.05, gamma = 20000 from open to asymmetric). The plan fixes the count (`threads`, default 2) and every task runs in
 //!   a rayon pool of exactly that size; a local run matches a plan when it uses the same count
 //!   (`RAYON_NUM_THREADS`, or a machine with that many cores).
 //!
