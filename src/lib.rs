@@ -26,6 +26,7 @@ pub mod scene;
 pub mod solve;
 pub mod stability;
 pub mod study;
+pub mod sweep;
 pub mod vtk;
 
 pub use error::{Error, Result};

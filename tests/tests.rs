@@ -3,3 +3,4 @@
 
 mod cli;
 mod readers;
+mod sweep;

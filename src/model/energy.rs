@@ -51,6 +51,11 @@ impl std::ops::Add for EnergyParts {
     }
 }
 
+/// Number of chunks of the default [`Workspace`]: the energy loop's parallelism (more threads
+/// than this do not speed up one evaluation; this program runs one pathway per core pair).
+/// Fixed, not taken from the thread count, so that results do not depend on it.
+pub const GRADIENT_CHUNKS: usize = 4;
+
 /// Scratch buffers for the parallel gradient (one full-length buffer per chunk), allocated once
 /// so that evaluations allocate nothing.
 #[derive(Clone, Debug)]
@@ -59,9 +64,11 @@ pub struct Workspace {
 }
 
 impl Workspace {
-    /// Workspace for `model` with one chunk per rayon thread.
+    /// Workspace for `model` with [`GRADIENT_CHUNKS`] chunks, whatever the number of rayon
+    /// threads: the chunks fix the order of every floating-point sum, so the energy, the
+    /// gradient and every pathway built on them are bit-identical on 1, 2 or 64 threads.
     pub fn new(model: &Model) -> Workspace {
-        Workspace::with_chunks(model, rayon::current_num_threads())
+        Workspace::with_chunks(model, GRADIENT_CHUNKS)
     }
 
     /// Workspace with an explicit number of chunks (1 = serial evaluation).
@@ -255,6 +262,8 @@ impl Model {
         let nf = self.faces.len();
         let range = |n: usize, c: usize| (n * c / chunks)..(n * (c + 1) / chunks);
         let (first, rest) = (g, &mut ws.bufs);
+        // The chunks' energies are collected in chunk order and summed serially (a rayon
+        // reduce would associate them in an order set by work stealing).
         let (e0, erest) = rayon::join(
             || self.energy_grad_range(x, first, range(ne, 0), range(nh, 0), range(nf, 0)),
             || {
@@ -270,9 +279,10 @@ impl Model {
                             range(nf, c + 1),
                         )
                     })
-                    .reduce(EnergyParts::default, |a, b| a + b)
+                    .collect::<Vec<EnergyParts>>()
             },
         );
+        let erest = erest.into_iter().fold(EnergyParts::default(), |a, b| a + b);
         let bufs = &ws.bufs;
         first
             .par_chunks_mut(4096)
@@ -354,6 +364,28 @@ mod tests {
         for (a, b) in g1.iter().zip(&g4) {
             assert!((a - b).abs() <= 1e-12 * (1.0 + a.abs()));
         }
+    }
+
+    /// The default workspace gives bit-identical energies and gradients on any thread count
+    /// (fixed chunks, fixed summation order), so pathways do not depend on the machine.
+    #[test]
+    fn default_workspace_is_independent_of_the_thread_count() {
+        let (m, model) = model(3, 0.1);
+        let x = perturbed(m.flat(), 0.02, 5);
+        let run = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            pool.install(|| {
+                let mut g = vec![0.0; model.dim()];
+                let e = model.energy_grad(&x, &mut g, &mut Workspace::new(&model));
+                (e.total().to_bits(), g.iter().map(|v| v.to_bits()).collect::<Vec<_>>())
+            })
+        };
+        let one = run(1);
+        assert_eq!(one, run(2));
+        assert_eq!(one, run(3));
     }
 
     #[test]

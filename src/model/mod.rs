@@ -19,7 +19,7 @@ mod energy;
 mod hessian;
 mod volume;
 
-pub use energy::{EnergyParts, Workspace};
+pub use energy::{EnergyParts, Workspace, GRADIENT_CHUNKS};
 pub use hessian::{HessianKind, SparseSym};
 
 use crate::error::{Error, Result};
