@@ -52,9 +52,11 @@ impl std::ops::Add for EnergyParts {
 }
 
 /// Number of chunks of the default [`Workspace`]: the energy loop's parallelism (more threads
-/// than this do not speed up one evaluation; this program runs one pathway per core pair).
-/// Fixed, not taken from the thread count, so that results do not depend on it.
-pub const GRADIENT_CHUNKS: usize = 4;
+/// than this do not speed up one evaluation; sweeps run one point per core pair instead).
+/// Fixed, not taken from the thread count, so that results do not depend on it. Two, because
+/// every committed result was computed on a two-core machine when the chunk count was the
+/// thread count: with two chunks those results stay bit-reproducible on any machine.
+pub const GRADIENT_CHUNKS: usize = 2;
 
 /// Scratch buffers for the parallel gradient (one full-length buffer per chunk), allocated once
 /// so that evaluations allocate nothing.
@@ -380,7 +382,10 @@ mod tests {
             pool.install(|| {
                 let mut g = vec![0.0; model.dim()];
                 let e = model.energy_grad(&x, &mut g, &mut Workspace::new(&model));
-                (e.total().to_bits(), g.iter().map(|v| v.to_bits()).collect::<Vec<_>>())
+                (
+                    e.total().to_bits(),
+                    g.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+                )
             })
         };
         let one = run(1);
