@@ -13,6 +13,7 @@ pub mod analysis;
 pub mod analyze;
 pub mod aperture;
 pub mod contact;
+pub mod convergence;
 pub mod ellipsoid;
 pub mod error;
 pub mod mesh;

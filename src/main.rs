@@ -157,6 +157,27 @@ enum Cmd {
         #[arg(long)]
         out: PathBuf,
     },
+    /// Mesh-convergence table of a convergence stage: OUT (CSV), OUT with .json (continuum
+    /// limit, assumptions) and .md (the report's table); --report splices the table into a file.
+    ConvergenceTable {
+        /// The convergence stage directory (run directories r<r2>, r<r2>_seed, r<r2>_c3).
+        #[arg(long, default_value = "data/convergence")]
+        data: PathBuf,
+        #[arg(long, default_value = "data/convergence.csv")]
+        out: PathBuf,
+        /// Replace the generated block of this markdown file (between its convergence-table
+        /// markers) with the table.
+        #[arg(long)]
+        report: Option<PathBuf>,
+    },
+    /// Draw the discretization error against run time (s-mesh-error) from convergence tables.
+    FigureSMeshError {
+        /// convergence.csv files, one per solver; the first gives the reference limit.
+        #[arg(long, required = true)]
+        table: Vec<PathBuf>,
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// (Re)write the ParaView files of a run directory: shapes/*.vtp, rest.vtp, pathway.pvd.
     ExportVtk {
         /// Run directory written by `pollen fold` or `pollen run`.
@@ -633,6 +654,21 @@ fn run(cli: Cli) -> Result<()> {
         Cmd::FigureSConvergence { run, out } => {
             let runs: Vec<&std::path::Path> = run.iter().map(|p| p.as_path()).collect();
             let fig = pollen::render::convergence_fig::convergence_figure(&runs, &out)?;
+            println!("{}", fig.svg_path.display());
+        }
+        Cmd::ConvergenceTable { data, out, report } => {
+            let (w, md) = pollen::convergence::run_table(&data, &out, report.as_deref())?;
+            print!("{md}");
+            println!(
+                "{} ({}, {})",
+                w.csv.display(),
+                w.json.display(),
+                w.markdown.display()
+            );
+        }
+        Cmd::FigureSMeshError { table, out } => {
+            let paths = pollen::render::mesh_error_fig::as_paths(&table);
+            let fig = pollen::render::mesh_error_fig::mesh_error_figure(&paths, &out)?;
             println!("{}", fig.svg_path.display());
         }
         Cmd::ExportVtk { dir } => {

@@ -276,7 +276,7 @@ fn r2_label(r2: Option<f64>) -> String {
 
 /// An axis range (in decades) around the finite `values`: padded by a quarter decade and
 /// at least one decade wide, so that tick labels stay distinct.
-fn log_range(values: &[f64]) -> (f64, f64) {
+pub(crate) fn log_range(values: &[f64]) -> (f64, f64) {
     let lo = values
         .iter()
         .copied()

@@ -6,7 +6,9 @@
 //! `pathway.csv`, `rest.ply`, `shapes/*.ply`): about 0.6 MB for all SI figures. Why committed
 //! and not folded in the test: the snapshots then test the drawing, not the solver (another
 //! solver or contact change would otherwise rewrite every figure snapshot), and the tests read
-//! files instead of spending tens of seconds solving. Regenerate them after a change to the
+//! files instead of spending tens of seconds solving. Beside the convergence runs,
+//! `convergence/convergence.csv` is their mesh-convergence table ([`crate::convergence`]), the
+//! input of the s-mesh-error snapshot. Regenerate them after a change to the
 //! run-directory format with `make fixtures` (about 20 s), then review the snapshot diffs.
 
 use crate::error::Result;
@@ -65,6 +67,11 @@ pub fn regenerate(root: &Path) -> Result<()> {
         crate::study::fold(&spec, |_, _, _| {})?;
         strip(&spec.out)?;
     }
+    // The convergence table of the convergence fixture runs (the s-mesh-error snapshot's input).
+    let stage = root.join("convergence");
+    let (rows, _) = crate::convergence::read_table(&crate::convergence::mesh_dirs(&stage)?)?;
+    let csv = stage.join("convergence.csv");
+    crate::rundir::write_atomic(&csv, &crate::convergence::csv_bytes(&csv, &rows)?)?;
     Ok(())
 }
 

@@ -14,6 +14,8 @@
 //! - [`figure`]: write `<stem>.svg` and `<stem>.png` atomically; hash of the raster.
 //! - [`provenance`]: the `<stem>.json` sidecar (git revision, inputs, parameters).
 //! - [`accuracy_fig`]: the solver accuracy-against-time figure (s-accuracy).
+//! - [`mesh_error_fig`]: the mesh-convergence error against run time (s-mesh-error), from
+//!   convergence tables.
 //! - [`mod@mesh_figure`]: the mesh-quality figure (coordination and edge-length histogram).
 //! - [`run_data`]: a `fold` run directory read back (pathway rows, saved shapes analysed).
 //! - [`insets`]: 3D shapes coloured by mean curvature in their bounding boxes, colour keys,
@@ -42,6 +44,7 @@ pub mod figure;
 pub(crate) mod fixtures;
 pub mod font;
 pub mod insets;
+pub mod mesh_error_fig;
 pub mod mesh_figure;
 pub mod pathway_figs;
 pub mod phase_figs;
