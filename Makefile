@@ -17,16 +17,19 @@ MODE := --quick
 DATA := data/quick
 FIG := figures/quick
 MESH_R2 := 60
+ACCURACY_ARGS := --r2-step 60 --r2-pathway 20 --pathway-seconds 10 --max-iterations 3000
 else
 MODE :=
 DATA := data
 FIG := figures
 MESH_R2 := $(R2)
+ACCURACY_ARGS :=
 endif
 
 FIGURES := $(FIG)/mesh.png $(FIG)/fig2.png $(FIG)/fig5.png \
 	$(FIG)/fig3.png $(FIG)/fig4.png $(FIG)/s-phase-n2.png $(FIG)/s-phase-n4.png \
-	$(FIG)/s-strain.png $(FIG)/s-area.png $(FIG)/s-aperture-shape.png $(FIG)/s-convergence.png
+	$(FIG)/s-strain.png $(FIG)/s-area.png $(FIG)/s-aperture-shape.png $(FIG)/s-convergence.png \
+	$(FIG)/s-mesh-error.png $(FIG)/s-accuracy.png
 
 .PHONY: figures quick test check bench stages convergence area aperture-shape phase fixtures validate-regimes
 
@@ -108,6 +111,26 @@ $(FIG)/s-convergence.png: $(DATA)/convergence/.done
 	@mkdir -p $(FIG)
 	$(BIN) figure-s-convergence --run $(DATA)/convergence/r422.3 --run $(DATA)/convergence/r532.3 \
 		--run $(DATA)/convergence/r592.4 --run $(DATA)/convergence/r1044.6 --out $(FIG)/s-convergence
+
+# Mesh-convergence table (continuum limit of E/rho_ex at 0.35, each mesh's error; also .json and
+# .md beside it) and the discretization error against run time. `pollen convergence-table
+# --report paper/report.md` also splices the table into the report.
+$(DATA)/convergence.csv: $(DATA)/convergence/.done
+	$(BIN) convergence-table --data $(DATA)/convergence --out $@ > /dev/null
+
+$(FIG)/s-mesh-error.png: $(DATA)/convergence.csv
+	@mkdir -p $(FIG)
+	$(BIN) figure-s-mesh-error --table $< --out $(FIG)/s-mesh-error
+
+# Solver accuracy against run time (one step and a pathway, every solver over its tolerances).
+# The committed data/accuracy CSVs are drawn; they are computed only when absent (paper mode
+# about 30 minutes; quick mode about a minute on coarse meshes).
+$(DATA)/accuracy/step.csv: | $(BIN)
+	$(BIN) $(QUIET) accuracy $(ACCURACY_ARGS) --out $(DATA)/accuracy
+
+$(FIG)/s-accuracy.png: $(DATA)/accuracy/step.csv $(BIN)
+	@mkdir -p $(FIG)
+	$(BIN) accuracy --figure --data $(DATA)/accuracy --out $(FIG)/s-accuracy
 
 # Data stages by name (make area, ...).
 convergence: $(DATA)/convergence/.done
