@@ -69,7 +69,7 @@ const NULLABLE: &[&str] = &[
     "cn_035_c3",
     "transition_dv",
     "c3_transition_dv",
-    "c3_above_dv",
+    "transition_dv_min",
     "paper_energy_035",
     "seconds_seed",
     "seconds_c3",
@@ -117,12 +117,16 @@ pub struct MeshRow {
     /// Where the forward pathway loses C3 symmetry (run.json `symmetry_breaking_dv`; empty:
     /// it stays symmetric).
     pub transition_dv: Option<f64>,
-    /// Where the C3 branch itself loses it (empty: it stays symmetric, or no `_c3` run).
+    /// Where the C3 branch itself loses it, measured against the forward run's noise floor
+    /// (empty: it stays symmetric, or no `_c3` run). Not the `_c3` run's own
+    /// `symmetry_breaking_dv`: a run seeded at 0.2 has no early steps to set its floor, so its
+    /// floor is the rest sphere's and it "breaks" at its first step.
     pub c3_transition_dv: Option<f64>,
-    /// The first volume from which on the C3 branch lies above the forward pathway at every
-    /// common converged volume (by more than [`SAME_ENERGY`] relative): where the symmetric
-    /// shapes stop being the minimum. Empty if the C3 branch is not above at 0.35 (or absent).
-    pub c3_above_dv: Option<f64>,
+    /// Where the minimum-energy pathway (the lower of the forward pathway and the C3 branch
+    /// at each volume) loses C3 symmetry: the SI's transition, "after which the solutions with
+    /// C3 symmetry no longer represent the minimum energy branch" ([`min_pathway_transition`]).
+    /// Without a C3 run, `transition_dv`; empty if the minimum stays symmetric.
+    pub transition_dv_min: Option<f64>,
     /// The paper's energy at 0.35 for this mesh (matched by the requested r2; empty in quick
     /// mode, whose meshes are not the paper's).
     pub paper_energy_035: Option<f64>,
@@ -211,8 +215,43 @@ pub fn paper_energy(r2: f64) -> Option<f64> {
         .map(|p| p.1)
 }
 
-/// The first common volume from which on `c3` lies above `fwd` (see [`MeshRow::c3_above_dv`]).
-fn c3_above(fwd: &Run, c3: &Run) -> Option<f64> {
+/// Where the minimum-energy pathway of the forward run `fwd` and the C3 branch `c3` leaves
+/// C3 symmetry, `c3_transition` being where the C3 branch itself does.
+///
+/// On the common converged volumes, in order, while the C3 branch is still symmetric (below
+/// `c3_transition`): the first volume where it lies above the forward pathway (by more than
+/// [`SAME_ENERGY`] relative) marks the transition, placed at the zero of the linearly
+/// interpolated energy difference from the previous volume. (If it is already above at the
+/// first common volume, the forward pathway was the minimum before the C3 run starts, and its
+/// own transition is taken, at most that volume.) If the C3 branch is never above while
+/// symmetric, the minimum stays symmetric until the C3 branch breaks: `c3_transition`.
+pub fn min_pathway_transition(
+    common: &[(f64, f64, f64)],
+    forward_transition: Option<f64>,
+    c3_transition: Option<f64>,
+) -> Option<f64> {
+    let symmetric_until = c3_transition.unwrap_or(f64::INFINITY);
+    let gap = |&(_, ef, ec): &(f64, f64, f64)| ec - ef;
+    for (k, p) in common.iter().enumerate() {
+        if p.0 >= symmetric_until - 1e-12 {
+            break;
+        }
+        if gap(p) > SAME_ENERGY * p.1.abs() {
+            return Some(match k {
+                0 => forward_transition.map_or(p.0, |t| t.min(p.0)),
+                _ => {
+                    let q = &common[k - 1];
+                    let (g0, g1) = (gap(q), gap(p));
+                    q.0 + (-g0).max(0.0) / (g1 - g0) * (p.0 - q.0)
+                }
+            });
+        }
+    }
+    c3_transition
+}
+
+/// `(dv, E_forward, E_c3)` at the volumes both runs solved and converged, in order.
+fn common_volumes(fwd: &Run, c3: &Run) -> Vec<(f64, f64, f64)> {
     let mut common: Vec<(f64, f64, f64)> = c3
         .rows
         .iter()
@@ -224,13 +263,7 @@ fn c3_above(fwd: &Run, c3: &Run) -> Option<f64> {
         })
         .collect();
     common.sort_by(|a, b| a.0.total_cmp(&b.0));
-    let above = |&(_, ef, ec): &(f64, f64, f64)| ec > ef + SAME_ENERGY * ef.abs();
-    let last = common.last()?;
-    if (last.0 - CONVERGENCE_DV).abs() > 1e-9 || !above(last) {
-        return None;
-    }
-    let k = common.iter().rposition(|p| !above(p)).map_or(0, |i| i + 1);
-    Some(common[k].0)
+    common
 }
 
 /// Read one mesh: the forward run `dir` (required) and its `_seed` and `_c3` siblings (used
@@ -300,6 +333,20 @@ pub fn read_mesh(dir: &Path) -> Result<MeshRow> {
         .iter()
         .copied()
         .reduce(|a, b| if b.0 < a.0 { b } else { a });
+    let c3_transition_dv = c3.as_ref().and_then(|c| {
+        let floor = fwd
+            .info
+            .symmetry_floor
+            .or(c.info.symmetry_floor)
+            .unwrap_or(0.0);
+        crate::analyze::symmetry_breaking_dv(
+            c.rows
+                .iter()
+                .filter(|r| r.direction == Direction::Forward.name())
+                .map(|r| (Direction::Forward, r.dv, r.cn.unwrap_or(f64::NAN))),
+            floor,
+        )
+    });
     let wall = |r: &Option<Run>| r.as_ref().map(|r| r.info.wall_seconds);
     let (seconds_seed, seconds_c3) = (wall(&seed), wall(&c3));
     Ok(MeshRow {
@@ -321,8 +368,15 @@ pub fn read_mesh(dir: &Path) -> Result<MeshRow> {
         cn_035_forward: cn_fwd,
         cn_035_c3: cn_c3,
         transition_dv: fwd.info.symmetry_breaking_dv,
-        c3_transition_dv: c3.as_ref().and_then(|c| c.info.symmetry_breaking_dv),
-        c3_above_dv: c3.as_ref().and_then(|c| c3_above(&fwd, c)),
+        c3_transition_dv,
+        transition_dv_min: match &c3 {
+            Some(c) => min_pathway_transition(
+                &common_volumes(&fwd, c),
+                fwd.info.symmetry_breaking_dv,
+                c3_transition_dv,
+            ),
+            None => fwd.info.symmetry_breaking_dv,
+        },
         paper_energy_035: paper_energy(r2),
         seconds: fwd.info.wall_seconds,
         seconds_seed,
@@ -624,13 +678,13 @@ pub fn markdown(rows: &[MeshRow], ex: &Extrapolation) -> String {
     let mut s = String::new();
     let _ = writeln!(
         s,
-        "| mesh | (R0/a)^2 built | faces | E/rho_ex at {dv} (branch) | paper | forward | C3 branch | \
-         C3 lost at (forward) | C3 branch above from | error vs limit | wall time forward / all runs |",
+        "| mesh | (R0/a)^2 built | faces | E/rho_ex at {dv} (branch) | paper | forward | C3-seeded branch | \
+         C3 lost at: forward / C3-seeded / minimum | error vs limit | wall time forward / all runs |",
         dv = ex.dv
     );
     let _ = writeln!(
         s,
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"
     );
     for r in rows {
         let flag = |e: Option<f64>, c: Option<bool>| match (e, c) {
@@ -639,7 +693,7 @@ pub fn markdown(rows: &[MeshRow], ex: &Extrapolation) -> String {
         };
         let _ = writeln!(
             s,
-            "| {} | {:.1} | {} | {} | {} | {} | {} | {} | {} | {} | {:.1} s / {:.1} s |",
+            "| {} | {:.1} | {} | {} | {} | {} | {} | {} / {} / {} | {} | {:.1} s / {:.1} s |",
             r.run,
             r.r2_mesh,
             r.faces,
@@ -651,7 +705,8 @@ pub fn markdown(rows: &[MeshRow], ex: &Extrapolation) -> String {
             flag(r.energy_035_forward, r.converged_035_forward),
             flag(r.energy_035_c3, r.converged_035_c3),
             opt(r.transition_dv, 3),
-            opt(r.c3_above_dv, 3),
+            opt(r.c3_transition_dv, 3),
+            opt(r.transition_dv_min, 3),
             match (r.error_vs_limit, r.rel_error) {
                 (Some(d), Some(q)) => format!("{d:+.3} ({:+.2} %)", 100.0 * q),
                 _ => "-".into(),
@@ -676,7 +731,7 @@ pub fn markdown(rows: &[MeshRow], ex: &Extrapolation) -> String {
     let _ = writeln!(s, "Continuum limit, assumed model {}:", ex.model);
     let _ = writeln!(s, "- lowest branch: E_inf = {}", fit(&ex.lowest));
     let _ = writeln!(s, "- forward pathway alone: E_inf = {}", fit(&ex.forward));
-    let _ = writeln!(s, "- C3 branch alone: E_inf = {}", fit(&ex.c3));
+    let _ = writeln!(s, "- C3-seeded branch alone: E_inf = {}", fit(&ex.c3));
     let _ = writeln!(
         s,
         "- the paper's energies (given to 0.1): E_inf = {}",
@@ -715,10 +770,11 @@ pub fn splice(text: &str, table: &str) -> std::result::Result<String, String> {
         .find(REPORT_END)
         .map(|e| after + e)
         .ok_or_else(|| format!("no line {REPORT_END} after the begin marker"))?;
+    // Blank lines around the table: a markdown table must not continue an HTML block.
     Ok(format!(
-        "{}\n{}{}",
+        "{}\n\n{}\n\n{}",
         &text[..after],
-        table.trim_end_matches('\n').to_string() + "\n",
+        table.trim_matches('\n'),
         &text[e..]
     ))
 }
@@ -953,28 +1009,49 @@ mod tests {
         let base = read_mesh(&run).expect("mesh");
         let e_fwd = base.energy_035_forward.expect("forward energy");
 
-        // Same energies: the same branch, forward kept; C3 never above.
+        // Same energies: the same branch, forward kept; C3 never above; the same transition
+        // (the C3 rows measured against the forward run's floor).
         assert_eq!(base.branch.as_deref(), Some("forward"));
+        let t = base.transition_dv.expect("fixture pathways break C3");
+        assert!((base.c3_transition_dv.expect("c3 transition") - t).abs() < 1e-12);
+        assert_eq!(base.transition_dv_min, Some(t));
         assert_eq!(base.energy_035_c3, Some(e_fwd));
-        assert_eq!(base.c3_above_dv, None);
 
-        // C3 higher from 0.3 on: forward, and the split volume found.
-        edit_rows(&c3, |r| {
-            if r.dv > 0.29 {
-                r.energy += 1.0
-            }
-        });
+        // The C3 branch below the forward pathway up to 0.125, above it from 0.15 (while still
+        // symmetric): the minimum-energy pathway breaks where the energies cross, 0.1375.
+        assert!(t > 0.15, "{t}");
+        edit_rows(&c3, |r| r.energy += if r.dv < 0.14 { -0.1 } else { 0.1 });
         let m = read_mesh(&run).expect("mesh");
         assert_eq!(m.branch.as_deref(), Some("forward"));
-        let first = m.c3_above_dv.expect("split");
-        assert!(first > 0.29 && first < 0.32, "{m:?}");
+        let x = m.transition_dv_min.expect("crossing");
+        assert!((x - 0.1375).abs() < 1e-9, "{m:?}");
+        // Above already at the first common volume: the forward pathway's own transition.
+        assert_eq!(
+            min_pathway_transition(&[(0.2, 1.0, 2.0)], Some(0.18), Some(0.25)),
+            Some(0.18)
+        );
+        assert_eq!(
+            min_pathway_transition(&[(0.2, 1.0, 2.0)], None, None),
+            Some(0.2)
+        );
+        // Never above while symmetric (it rises only after breaking): the C3 branch's break.
+        let c = [(0.2, 1.0, 0.9), (0.3, 1.0, 1.5)];
+        assert_eq!(
+            min_pathway_transition(&c, Some(0.18), Some(0.25)),
+            Some(0.25)
+        );
+        assert_eq!(
+            min_pathway_transition(&c, Some(0.18), None),
+            Some(0.2 + 0.1 / 0.6 * 0.1)
+        );
 
         // C3 lower at 0.35: the C3 branch is the answer.
         edit_rows(&c3, |r| r.energy -= 2.0);
         let m = read_mesh(&run).expect("mesh");
         assert_eq!(m.branch.as_deref(), Some("c3"));
+        assert_eq!(m.transition_dv_min, m.c3_transition_dv);
         assert!(
-            (m.energy_035.unwrap() - (e_fwd - 1.0)).abs() < 1e-9,
+            (m.energy_035.unwrap() - (e_fwd - 1.9)).abs() < 1e-9,
             "{m:?}"
         );
 
@@ -1040,7 +1117,7 @@ mod tests {
         let out = splice(&text, "| new |\n").expect("spliced");
         assert_eq!(
             out,
-            format!("# R\n\nbefore\n{REPORT_BEGIN}\n| new |\n{REPORT_END}\nafter\n")
+            format!("# R\n\nbefore\n{REPORT_BEGIN}\n\n| new |\n\n{REPORT_END}\nafter\n")
         );
         assert_eq!(splice(&out, "| new |").expect("again"), out);
         assert!(splice("no markers", "x").is_err());

@@ -34,12 +34,9 @@ pub const CONVERGENCE_FIG_SIZE: (u32, u32) = (1700, 900);
 /// The volume of the bottom row (the paper's).
 pub const SECTION_DV: f64 = 0.35;
 
-/// The paper's energies E/rho_ex at Delta V/V0 = 0.35, `((R0/a)^2, energy)`.
-pub const PAPER_ENERGY_035: [(f64, f64); 4] =
-    [(422.3, 28.8), (532.3, 28.3), (592.4, 28.2), (1044.6, 28.0)];
-
-/// Suffix of the sibling run directory holding a run's C3-symmetric branch.
-pub const C3_SUFFIX: &str = "_c3";
+/// The paper's energies at 0.35 and the suffix of a run's C3-branch sibling (one definition,
+/// in the convergence table's module).
+pub use crate::convergence::{C3_SUFFIX, PAPER_ENERGY_035};
 
 /// Colour of the C3-symmetric branch (the paper's dashed grey).
 const C3_COLOR: RGBColor = RGBColor(140, 140, 140);
@@ -110,9 +107,7 @@ fn energy_at(rows: &[Row], dv: f64, rho: f64) -> Option<f64> {
 
 /// `dir` with [`C3_SUFFIX`] appended to its last component.
 pub fn c3_dir(dir: &Path) -> PathBuf {
-    let mut name = dir.file_name().unwrap_or_default().to_os_string();
-    name.push(C3_SUFFIX);
-    dir.with_file_name(name)
+    crate::convergence::sibling(dir, C3_SUFFIX)
 }
 
 impl ConvergenceFig {

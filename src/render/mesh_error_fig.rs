@@ -3,15 +3,16 @@
 //!
 //! Three panels:
 //! - (a) E/rho_ex at Delta V/V0 = 0.35 against (a/R0)^2 = 1/(R0/a)^2: the forward pathway (solid,
-//!   hollow where the step did not converge), the C3-symmetric branch (grey dashed), the
+//!   hollow where the step did not converge), the C3-seeded branch (grey dashed: the `_c3` run,
+//!   which need not stay symmetric up to 0.35), the
 //!   least-squares line E_inf + C a^2 down to a = 0 (dotted), and the paper's four energies
 //!   with the same fit (black);
 //! - (b) the relative error |E - E_inf| / E_inf of the lowest branch against the forward
 //!   pathway's wall time, log-log, one point per mesh and one curve per solver. E_inf is the
 //!   least-squares limit of the first table's lowest energies, so every solver is measured
 //!   against one reference;
-//! - (c) where the forward pathway loses C3 symmetry (and where the C3 branch rises above it)
-//!   against (a/R0)^2, with the paper's 0.25.
+//! - (c) where the minimum-energy pathway, the forward pathway and the C3 branch lose C3
+//!   symmetry against (a/R0)^2, with the paper's 0.25.
 //!
 //! One table per solver: the convergence scene runs Newton only; a table made from a
 //! convergence stage run with another solver (scene key `solver`) adds that solver's curve.
@@ -55,7 +56,8 @@ pub struct MeshPoint {
     /// |energy_035 - E_inf| / E_inf against the figure's reference limit.
     pub rel_error: Option<f64>,
     pub transition_dv: Option<f64>,
-    pub c3_above_dv: Option<f64>,
+    pub c3_transition_dv: Option<f64>,
+    pub transition_dv_min: Option<f64>,
 }
 
 /// The numbers of the figure (its provenance parameters and snapshot).
@@ -140,7 +142,8 @@ impl MeshErrorFig {
                 branch: r.branch.clone(),
                 rel_error: r.energy_035.map(|e| ((e - e_inf) / e_inf).abs()),
                 transition_dv: r.transition_dv,
-                c3_above_dv: r.c3_above_dv,
+                c3_transition_dv: r.c3_transition_dv,
+                transition_dv_min: r.transition_dv_min,
             })
             .collect();
         let solvers: Vec<String> = by_solver.iter().map(|(s, _)| s.clone()).collect();
@@ -223,7 +226,7 @@ impl MeshErrorFig {
             if !c3.is_empty() {
                 p = p.series(
                     Series::new(
-                        format!("{solver}: C3-symmetric branch"),
+                        format!("{solver}: C3-seeded branch"),
                         c3.iter().map(|q| (q.0, q.1)).collect(),
                     )
                     .color(C3_COLOR)
@@ -349,22 +352,36 @@ impl MeshErrorFig {
         for (solver, rows) in &self.solvers {
             let color = Self::color(solver);
             a2_max = rows.iter().map(|r| r.a * r.a).fold(a2_max, f64::max);
-            let t: Vec<(f64, f64)> = rows
-                .iter()
-                .filter_map(|r| r.transition_dv.map(|d| (r.a * r.a, d)))
-                .collect();
+            let at = |pick: fn(&MeshRow) -> Option<f64>| -> Vec<(f64, f64)> {
+                rows.iter()
+                    .filter_map(|r| pick(r).map(|d| (r.a * r.a, d)))
+                    .collect()
+            };
             p = p.series(
-                Series::new(format!("{solver}: forward pathway leaves C3"), t)
-                    .color(color)
-                    .markers(true),
+                Series::new(
+                    format!("{solver}: minimum-energy pathway"),
+                    at(|r| r.transition_dv_min),
+                )
+                .color(color)
+                .markers(true),
             );
-            let above: Vec<(f64, f64)> = rows
+            p = p.series(
+                Series::new(
+                    format!("{solver}: forward pathway"),
+                    at(|r| r.transition_dv),
+                )
+                .color(color)
+                .dash(Dash::Dotted)
+                .width(1)
+                .markers(true),
+            );
+            let c3: Vec<(f64, f64)> = rows
                 .iter()
-                .filter_map(|r| r.c3_above_dv.map(|d| (r.a * r.a, d)))
+                .filter_map(|r| r.c3_transition_dv.map(|d| (r.a * r.a, d)))
                 .collect();
-            if !above.is_empty() {
+            if !c3.is_empty() {
                 p = p.series(
-                    Series::new(format!("{solver}: C3 branch above from"), above)
+                    Series::new(format!("{solver}: C3 branch"), c3)
                         .color(C3_COLOR)
                         .dash(Dash::Dashed)
                         .markers(true),
@@ -381,8 +398,20 @@ impl MeshErrorFig {
             .dash(Dash::Dotted)
             .width(1),
         );
+        // Room below the data for the legend.
+        let dvs: Vec<f64> = p
+            .series
+            .iter()
+            .flat_map(|x| x.points.iter().map(|q| q.1))
+            .filter(|v| v.is_finite())
+            .collect();
+        let lo = dvs.iter().copied().fold(PAPER_TRANSITION_DV, f64::min);
+        let hi = dvs.iter().copied().fold(PAPER_TRANSITION_DV, f64::max);
+        p.y_range = Some((
+            lo - 0.35 * (hi - lo).max(0.05),
+            hi + 0.1 * (hi - lo).max(0.05),
+        ));
         p.x_range = Some((0.0, a2_max));
-        p.y_range = Some((0.15, 0.36));
         p.x_ticks = TickFormat::Fixed(4);
         p.y_ticks = TickFormat::Fixed(2);
         p.font_size = self.font_size;
@@ -489,7 +518,7 @@ mod tests {
                 energy_035: r.energy_035.map(|e| e + 0.01),
                 energy_035_c3: r.energy_035.map(|e| e + 0.5),
                 converged_035_c3: Some(true),
-                c3_above_dv: Some(0.26),
+                c3_transition_dv: Some(0.26),
                 ..r.clone()
             })
             .collect();
@@ -502,11 +531,11 @@ mod tests {
         assert!(panels[0]
             .series
             .iter()
-            .any(|x| x.name == "lbfgs_augmented: C3-symmetric branch" && x.dash == Dash::Dashed));
+            .any(|x| x.name == "lbfgs_augmented: C3-seeded branch" && x.dash == Dash::Dashed));
         assert!(panels[2]
             .series
             .iter()
-            .any(|x| x.name.contains("C3 branch above")));
+            .any(|x| x.name == "lbfgs_augmented: C3 branch"));
         assert!(MeshErrorFig::new(&[]).is_err());
     }
 }
