@@ -392,6 +392,37 @@ mod tests {
     use crate::model::testutil::{perturbed, sphere_with_topology};
     use crate::model::{Material, Workspace};
 
+    /// The dense exact Hessian at `x`, the largest deviation of central differences of the
+    /// analytic gradient (step `step`) from it, and its largest entry.
+    fn exact_against_gradient_differences(
+        model: &Model,
+        x: &[f64],
+        step: f64,
+    ) -> (Vec<f64>, f64, f64) {
+        let mut h = model.hessian_pattern();
+        model.assemble_hessian(x, HessianKind::Exact, &mut h);
+        let dense = h.to_dense();
+        let n = x.len();
+        let mut ws = Workspace::with_chunks(model, 1);
+        let (mut worst, mut scale) = (0.0f64, 0.0f64);
+        for c in 0..n {
+            let mut xp = x.to_vec();
+            let mut xm = x.to_vec();
+            xp[c] += step;
+            xm[c] -= step;
+            let mut gp = vec![0.0; n];
+            let mut gm = vec![0.0; n];
+            model.energy_grad(&xp, &mut gp, &mut ws);
+            model.energy_grad(&xm, &mut gm, &mut ws);
+            for r in 0..n {
+                let fd = (gp[r] - gm[r]) / (2.0 * step);
+                worst = worst.max((fd - dense[r * n + c]).abs());
+                scale = scale.max(dense[r * n + c].abs());
+            }
+        }
+        (dense, worst, scale)
+    }
+
     /// A sphere with one face squeezed to about 5% of its rest area: the area barrier acts,
     /// its gradient matches energy differences and its exact Hessian gradient differences, and
     /// the Psd kind stays positive semidefinite on the barrier's block.
@@ -442,26 +473,7 @@ mod tests {
                 g[c]
             );
         }
-        let mut h = model.hessian_pattern();
-        model.assemble_hessian(&x, HessianKind::Exact, &mut h);
-        let dense = h.to_dense();
-        let step = 1e-6;
-        let (mut worst, mut scale) = (0.0f64, 0.0f64);
-        for c in 0..n {
-            let mut xp = x.clone();
-            let mut xm = x.clone();
-            xp[c] += step;
-            xm[c] -= step;
-            let mut gp = vec![0.0; n];
-            let mut gm = vec![0.0; n];
-            model.energy_grad(&xp, &mut gp, &mut ws);
-            model.energy_grad(&xm, &mut gm, &mut ws);
-            for r in 0..n {
-                let fd = (gp[r] - gm[r]) / (2.0 * step);
-                worst = worst.max((fd - dense[r * n + c]).abs());
-                scale = scale.max(dense[r * n + c].abs());
-            }
-        }
+        let (_, worst, scale) = exact_against_gradient_differences(&model, &x, 1e-6);
         assert!(
             worst / scale <= 1e-5,
             "relative Hessian error {}",
@@ -495,29 +507,8 @@ mod tests {
         )
         .unwrap();
         let x = perturbed(m.flat(), 0.08, 11);
-        let mut h = model.hessian_pattern();
-        model.assemble_hessian(&x, HessianKind::Exact, &mut h);
-        let dense = h.to_dense();
         let n = x.len();
-        let mut ws = Workspace::with_chunks(&model, 1);
-        let step = 1e-5;
-        let mut worst: f64 = 0.0;
-        let mut scale: f64 = 0.0;
-        for i in 0..n {
-            let mut xp = x.clone();
-            let mut xm = x.clone();
-            xp[i] += step;
-            xm[i] -= step;
-            let mut gp = vec![0.0; n];
-            let mut gm = vec![0.0; n];
-            model.energy_grad(&xp, &mut gp, &mut ws);
-            model.energy_grad(&xm, &mut gm, &mut ws);
-            for j in 0..n {
-                let fd = (gp[j] - gm[j]) / (2.0 * step);
-                worst = worst.max((fd - dense[j * n + i]).abs());
-                scale = scale.max(dense[j * n + i].abs());
-            }
-        }
+        let (dense, worst, scale) = exact_against_gradient_differences(&model, &x, 1e-5);
         assert!(
             worst / scale <= 1e-6,
             "relative Hessian error {}",
