@@ -536,15 +536,17 @@ fn run(cli: Cli) -> Result<()> {
             if json {
                 println!(
                     "{}",
-                    serde_json::json!({"e_stretch": e.stretch, "e_bend": e.bend, "energy": e.total(),
+                    serde_json::json!({"e_stretch": e.stretch, "e_bend": e.bend,
+                        "energy": e.elastic(), "e_barrier": e.barrier,
                         "volume": v, "v_over_v0": v / model.v0})
                 );
             } else {
                 println!(
-                    "E_stretch {:.10}  E_bend {:.10}  E {:.10}",
+                    "E_stretch {:.10}  E_bend {:.10}  E {:.10}  E_barrier {:.3e}",
                     e.stretch,
                     e.bend,
-                    e.total()
+                    e.elastic(),
+                    e.barrier
                 );
                 println!("V {:.10}  V/V0 {:.10}", v, v / model.v0);
             }
