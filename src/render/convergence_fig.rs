@@ -268,11 +268,11 @@ impl ConvergenceFig {
             .map(|c| c.rows.iter().filter(|r| !r.converged).count())
             .sum();
         let mut items = vec![
+            KeyItem::Line((PATH_COLOR, Dash::Solid, 2), "forward sweep".into()),
             KeyItem::Line(
-                (PATH_COLOR, Dash::Solid, 2),
-                "minimum-energy pathway".into(),
+                (C3_COLOR, Dash::Dashed, 2),
+                "C3-seeded branch (from the f = 0.01 shape at 0.2)".into(),
             ),
-            KeyItem::Line((C3_COLOR, Dash::Dashed, 2), "C3-symmetric branch".into()),
         ];
         // No filled markers on these curves: only the unconverged steps are marked (hollow).
         items.extend(
