@@ -481,17 +481,7 @@ pub fn analyze_dir(dir: &Path) -> Result<AnalyzeReport> {
 
     // pathway.csv
     let csv_path = dir.join("pathway.csv");
-    let csv_bytes = read_required(&csv_path)?;
-    let mut rows: Vec<Row> = csv::Reader::from_reader(csv_bytes.as_slice())
-        .deserialize()
-        .collect::<std::result::Result<_, _>>()
-        .map_err(|e| {
-            bad_file(
-                &csv_path,
-                std::io::ErrorKind::InvalidData,
-                format!("unparsable CSV: {e}"),
-            )
-        })?;
+    let mut rows = read_pathway_rows(&csv_path)?;
     if rows.is_empty() {
         return Err(bad_file(
             &csv_path,
@@ -698,22 +688,27 @@ fn info_text_has_key(bytes: &[u8], key: &str) -> bool {
     String::from_utf8_lossy(bytes).contains(&format!("\"{key}\":"))
 }
 
+/// Every row of a pathway.csv; an unreadable or unparsable file is a one-line error naming it.
+fn read_pathway_rows(csv_path: &Path) -> Result<Vec<Row>> {
+    let bytes = read_required(csv_path)?;
+    csv::Reader::from_reader(bytes.as_slice())
+        .deserialize()
+        .collect::<std::result::Result<_, _>>()
+        .map_err(|e| {
+            bad_file(
+                csv_path,
+                std::io::ErrorKind::InvalidData,
+                format!("unparsable CSV: {e}"),
+            )
+        })
+}
+
 /// The forward pathway.csv row of the run directory `dir` at Delta V/V0 = `dv` (within 1e-9),
 /// with its regime and the descriptors behind it. Errors if the directory has no such row or
 /// the row has no regime (a directory written before the analysis existed).
 pub fn forward_row(dir: &Path, dv: f64) -> Result<Row> {
     let csv_path = dir.join("pathway.csv");
-    let bytes = read_required(&csv_path)?;
-    let rows: Vec<Row> = csv::Reader::from_reader(bytes.as_slice())
-        .deserialize()
-        .collect::<std::result::Result<_, _>>()
-        .map_err(|e| {
-            bad_file(
-                &csv_path,
-                std::io::ErrorKind::InvalidData,
-                format!("unparsable CSV: {e}"),
-            )
-        })?;
+    let rows = read_pathway_rows(&csv_path)?;
     let row = rows
         .into_iter()
         .find(|r| r.is(Direction::Forward, dv))
