@@ -194,6 +194,18 @@ enum Cmd {
         #[arg(long)]
         data: Option<PathBuf>,
     },
+    /// Collect the finished points of a phase scene without solving: the diagram's CSVs when
+    /// every point is done, else `<scene>_partial.{csv,json}` naming the missing points (drawn
+    /// by `figure-phase --data <data>/<scene>_partial`).
+    PhaseCollect {
+        /// Phase scene file (pipeline/phase_n<k>.toml).
+        scene: PathBuf,
+        #[arg(long)]
+        quick: bool,
+        /// Data directory (default: data, or data/quick in quick mode).
+        #[arg(long)]
+        data: Option<PathBuf>,
+    },
     /// Stability suite: extreme and stiff folds, each checked independently of the solver
     /// (residuals, lowest tangent eigenvalue, NaN-free outputs), and the buckling of the
     /// homogeneous shell against the thin-shell estimate. Writes cases.csv, steps.csv,
@@ -692,6 +704,37 @@ fn run(cli: Cli) -> Result<()> {
             };
             let fig = pollen::render::fig5_with(&runs, &out, &opts)?;
             println!("{}", fig.svg_path.display());
+        }
+        Cmd::PhaseCollect { scene, quick, data } => {
+            let sc = pollen::phase::PhaseScene::read(&scene)?;
+            let data =
+                data.unwrap_or_else(|| PathBuf::from(if quick { "data/quick" } else { "data" }));
+            let plan = sc.plan(&scene, quick, &data)?;
+            let rep = pollen::phase::collect_partial(&scene, &plan)?;
+            let missing: Vec<String> = rep.missing.iter().map(|p| p.name()).collect();
+            eprintln!(
+                "{}: {}/{} points done{}",
+                sc.name,
+                rep.done,
+                rep.points,
+                if missing.is_empty() {
+                    String::new()
+                } else {
+                    format!("; missing {}", missing.join(" "))
+                }
+            );
+            let split: Vec<String> = rep
+                .branch_seconds
+                .iter()
+                .map(|(k, s)| format!("{k} {s:.0} s"))
+                .collect();
+            eprintln!(
+                "  point time {:.0} s (mean {:.0} s per point): {}",
+                rep.point_seconds,
+                rep.point_seconds / rep.done as f64,
+                split.join(", ")
+            );
+            println!("{}", rep.csv.display());
         }
         Cmd::FigurePhase {
             data,

@@ -1035,7 +1035,14 @@ pub fn run(
             })
         })
         .collect::<Result<_>>()?;
-    let csv = write_outputs(scene_path, plan, &results, start.elapsed().as_secs_f64())?;
+    let csv = write_outputs(
+        scene_path,
+        plan,
+        &plan.ctx.scene,
+        &results,
+        &[],
+        start.elapsed().as_secs_f64(),
+    )?;
     let computed = computed.into_inner();
     Ok(SweepReport {
         points: total,
@@ -1160,11 +1167,101 @@ pub struct Provenance {
     pub git_revision: String,
     pub context: PhaseContext,
     pub points: usize,
-    /// Sum of the points' wall times (s; they run two at a time) and the sweep's wall time.
+    /// Sum of the points' wall times (s; they run two at a time) and the sweep's wall time
+    /// (for a diagram put together by [`collect_partial`] from several sweeps, which has no
+    /// single wall time, the sum of the points' times).
     pub point_seconds: f64,
     pub sweep_seconds: f64,
     pub unconverged: Vec<String>,
     pub branches_disagree: Vec<String>,
+    /// Grid points without a result (only in a `<scene>_partial` collection; empty when the
+    /// diagram is complete).
+    #[serde(default)]
+    pub missing: Vec<PointSpec>,
+    /// Where the points' time went: wall time (s) summed over the points per branch kind
+    /// (`forward`, `backward`, `jitter`, `symmetric`, `min-volume`); the rest of a point's time
+    /// is set-up and analysis.
+    #[serde(default)]
+    pub branch_seconds: std::collections::BTreeMap<String, f64>,
+}
+
+/// Branch kind of a branch name: `jitter-<seed>` counts as `jitter`.
+fn branch_kind(name: &str) -> &str {
+    name.split_once('-')
+        .filter(|(k, _)| *k == "jitter")
+        .map_or(name, |(k, _)| k)
+}
+
+/// Wall time per branch kind summed over `results` (see [`Provenance::branch_seconds`]).
+pub fn branch_seconds(results: &[PointResult]) -> std::collections::BTreeMap<String, f64> {
+    let mut m = std::collections::BTreeMap::new();
+    for b in results.iter().flat_map(|r| &r.branches) {
+        *m.entry(branch_kind(&b.name).to_string()).or_insert(0.0) += b.seconds;
+    }
+    m
+}
+
+/// What [`collect_partial`] found.
+#[derive(Clone, Debug)]
+pub struct PartialReport {
+    pub points: usize,
+    pub done: usize,
+    /// Sum of the done points' wall times (s) and its split by branch kind.
+    pub point_seconds: f64,
+    pub branch_seconds: std::collections::BTreeMap<String, f64>,
+    pub missing: Vec<PointSpec>,
+    /// The CSV written: `<scene>.csv` when every point is done, else `<scene>_partial.csv`.
+    pub csv: PathBuf,
+}
+
+/// Collect the finished points of a diagram without solving anything. With every point done
+/// this writes the diagram's own outputs (as [`run`] does at its end); otherwise it writes
+/// `<scene>_partial.{csv,json}` and `<scene>_partial_sections.csv`, whose provenance names the
+/// missing points, so a partial diagram can be drawn and reviewed but is never mistaken for the
+/// finished one (the pipeline's targets are the `<scene>.csv` files). A stale partial collection
+/// is removed once the diagram is complete. Error if no point is done.
+pub fn collect_partial(scene_path: &Path, plan: &PhasePlan) -> Result<PartialReport> {
+    let mut results = Vec::new();
+    let mut missing = Vec::new();
+    for p in &plan.points {
+        match cached(plan, p) {
+            Some(r) => results.push(r),
+            None => missing.push(p.clone()),
+        }
+    }
+    if results.is_empty() {
+        return Err(Error::Mismatch(format!(
+            "{}: no finished point under {}",
+            plan.ctx.scene,
+            plan.out.display()
+        )));
+    }
+    let seconds = results.iter().map(|r| r.seconds).sum();
+    let partial = format!("{}_partial", plan.ctx.scene);
+    let csv = if missing.is_empty() {
+        let csv = write_outputs(scene_path, plan, &plan.ctx.scene, &results, &[], seconds)?;
+        for f in [
+            format!("{partial}.csv"),
+            format!("{partial}_sections.csv"),
+            format!("{partial}.json"),
+        ] {
+            let path = plan.data.join(f);
+            if path.exists() {
+                std::fs::remove_file(&path).map_err(|e| Error::io(&path, e))?;
+            }
+        }
+        csv
+    } else {
+        write_outputs(scene_path, plan, &partial, &results, &missing, seconds)?
+    };
+    Ok(PartialReport {
+        points: plan.points.len(),
+        done: results.len(),
+        point_seconds: seconds,
+        branch_seconds: branch_seconds(&results),
+        missing,
+        csv,
+    })
 }
 
 fn region_name(r: Region) -> &'static str {
@@ -1176,13 +1273,17 @@ fn region_name(r: Region) -> &'static str {
 
 /// Write the diagram's CSV, sections and provenance (atomically, all or nothing). Returns the
 /// CSV path.
+/// Write `<name>.csv`, `<name>_sections.csv` and `<name>.json` into the plan's data directory
+/// from `results`. `name` is the scene's name for a finished diagram; [`collect_partial`]
+/// writes `<scene>_partial` with the grid points not yet computed listed in `missing`.
 pub fn write_outputs(
     scene_path: &Path,
     plan: &PhasePlan,
+    name: &str,
     results: &[PointResult],
+    missing: &[PointSpec],
     sweep_seconds: f64,
 ) -> Result<PathBuf> {
-    let name = &plan.ctx.scene;
     let csv = plan.data.join(format!("{name}.csv"));
     let sec = plan.data.join(format!("{name}_sections.csv"));
     let prov = plan.data.join(format!("{name}.json"));
@@ -1210,7 +1311,7 @@ pub fn write_outputs(
         }
     }
     let p = Provenance {
-        scene: name.clone(),
+        scene: plan.ctx.scene.clone(),
         scene_file: scene_path.to_path_buf(),
         pollen_version: env!("CARGO_PKG_VERSION").into(),
         git_revision: rundir::GIT_REV.into(),
@@ -1228,6 +1329,8 @@ pub fn write_outputs(
             .filter(|r| r.branches_disagree)
             .map(|r| format!("f{}_g{}", r.f, r.gamma))
             .collect(),
+        missing: missing.to_vec(),
+        branch_seconds: branch_seconds(results),
     };
     std::fs::create_dir_all(&plan.data).map_err(|e| Error::io(&plan.data, e))?;
     rundir::write_all_atomic(&[
@@ -1427,6 +1530,68 @@ symmetric_from = 0.1
         let again = run(Path::new("tiny.toml"), &plan, |_, _, _, _| {}).unwrap();
         assert_eq!(again.computed, 0, "resumed: nothing recomputed");
         assert_eq!(read_csv(&again.csv).unwrap().len(), 2);
+
+        // A partial collection: one point gone, its name in the sidecar, the diagram's own CSV
+        // untouched, and the partial figure draws the gap.
+        std::fs::remove_dir_all(dir.join("phase_tiny/f0.5_g1000")).unwrap();
+        let full_before = std::fs::read(dir.join("phase_tiny.csv")).unwrap();
+        let part = collect_partial(Path::new("tiny.toml"), &plan).unwrap();
+        assert_eq!((part.points, part.done), (2, 1));
+        let kinds: Vec<&str> = part.branch_seconds.keys().map(|k| k.as_str()).collect();
+        assert_eq!(
+            kinds,
+            ["backward", "forward", "jitter"],
+            "jitter-1 counts as jitter"
+        );
+        let branch_sum: f64 = part.branch_seconds.values().sum();
+        assert!(branch_sum > 0.0 && branch_sum <= part.point_seconds + 1e-9);
+        assert_eq!(part.csv, dir.join("phase_tiny_partial.csv"));
+        assert_eq!(read_csv(&part.csv).unwrap().len(), 1);
+        let side: Provenance = serde_json::from_str(
+            &std::fs::read_to_string(dir.join("phase_tiny_partial.json")).unwrap(),
+        )
+        .unwrap();
+        assert_eq!(
+            side.missing,
+            vec![PointSpec {
+                f: 0.5,
+                gamma: 1000.0
+            }]
+        );
+        assert_eq!(
+            std::fs::read(dir.join("phase_tiny.csv")).unwrap(),
+            full_before
+        );
+        let fig = crate::render::phase_figs::phase_grid_figure(
+            &dir.join("phase_tiny_partial"),
+            "partial",
+            "fig3",
+            &dir.join("fig"),
+        )
+        .unwrap();
+        let svg = std::fs::read_to_string(fig.svg_path).unwrap();
+        assert!(
+            svg.contains("not computed"),
+            "the missing point is drawn as such"
+        );
+
+        // Complete again: the diagram's outputs are rewritten and the partial ones removed.
+        assert_eq!(
+            run(Path::new("tiny.toml"), &plan, |_, _, _, _| {})
+                .unwrap()
+                .computed,
+            1
+        );
+        let done = collect_partial(Path::new("tiny.toml"), &plan).unwrap();
+        assert!(done.missing.is_empty());
+        assert_eq!(done.csv, dir.join("phase_tiny.csv"));
+        assert!(!dir.join("phase_tiny_partial.csv").exists());
+        assert!(!dir.join("phase_tiny_partial.json").exists());
+
+        // Nothing done at all is an error naming the scene.
+        std::fs::remove_dir_all(dir.join("phase_tiny")).unwrap();
+        let err = collect_partial(Path::new("tiny.toml"), &plan).unwrap_err();
+        assert!(err.to_string().contains("phase_tiny"), "{err}");
         let _ = std::fs::remove_dir_all(&dir);
     }
 }

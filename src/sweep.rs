@@ -989,10 +989,13 @@ pub fn collect(dir: &Path) -> Result<CollectReport> {
     }
     let sweep_seconds = if last >= first { last - first } else { 0.0 };
     let csv = if gaps.is_empty() {
+        let pp = plan.phase_plan(dir);
         Some(phase::write_outputs(
             &plan.scene_file,
-            &plan.phase_plan(dir),
+            &pp,
+            &pp.ctx.scene,
             &results,
+            &[],
             sweep_seconds,
         )?)
     } else {

@@ -20,7 +20,7 @@ use super::section::{draw_section, Section};
 use crate::analysis::Regime;
 use crate::error::{Error, Result};
 use crate::mesh::Region;
-use crate::phase::{self, Row, SectionRow};
+use crate::phase::{self, PointSpec, Row, SectionRow};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
@@ -54,6 +54,9 @@ pub struct PhaseData {
     pub rows: Vec<Row>,
     /// (f, gamma) bits -> closed/open polylines.
     pub sections: BTreeMap<(u64, u64), SectionPaths>,
+    /// Grid points of a partial diagram not computed yet (from the sidecar's `missing`): drawn
+    /// as empty grey cells.
+    pub missing: Vec<PointSpec>,
 }
 
 impl PhaseData {
@@ -94,12 +97,27 @@ impl PhaseData {
                 }
             }
         }
-        Ok(PhaseData { rows, sections })
+        let side = stem.with_extension("json");
+        let missing = if side.exists() {
+            let text = std::fs::read_to_string(&side).map_err(|e| Error::io(&side, e))?;
+            let prov: phase::Provenance = serde_json::from_str(&text)
+                .map_err(|e| Error::Mismatch(format!("{}: {e}", side.display())))?;
+            prov.missing
+        } else {
+            Vec::new()
+        };
+        Ok(PhaseData {
+            rows,
+            sections,
+            missing,
+        })
     }
 
     fn axes(&self) -> (Vec<f64>, Vec<f64>) {
         let mut f: Vec<f64> = self.rows.iter().map(|r| r.f).collect();
         let mut g: Vec<f64> = self.rows.iter().map(|r| r.gamma).collect();
+        f.extend(self.missing.iter().map(|p| p.f));
+        g.extend(self.missing.iter().map(|p| p.gamma));
         for v in [&mut f, &mut g] {
             v.sort_by(f64::total_cmp);
             v.dedup();
@@ -179,6 +197,22 @@ impl Draw for PhaseGrid {
                 let x0 = left + cell * i as i32;
                 let sub = area.clone().shrink((x0, y0), (cell as u32, cell as u32));
                 let Some(r) = self.data.row(f, g) else {
+                    if self.data.missing.iter().any(|p| p.f == f && p.gamma == g) {
+                        sub.fill(&RGBColor(0xe4, 0xe4, 0xe4))
+                            .map_err(drawing_error("missing cell"))?;
+                        sub.draw(&Rectangle::new(
+                            [(0, 0), (cell - 1, cell - 1)],
+                            WHITE.stroke_width(1),
+                        ))
+                        .map_err(drawing_error("missing cell border"))?;
+                        text(
+                            &sub,
+                            "not computed",
+                            (cell / 2, cell / 2),
+                            10,
+                            Pos::new(HPos::Center, VPos::Center),
+                        )?;
+                    }
                     continue;
                 };
                 sub.fill(&regime_tint(r.regime))
@@ -498,6 +532,10 @@ mod tests {
                 row(0.01, 7000.0, Regime::Open, false),
             ],
             sections,
+            missing: vec![PointSpec {
+                f: 0.1,
+                gamma: 7000.0,
+            }],
         }
     }
 
@@ -518,6 +556,7 @@ mod tests {
         );
         assert!(svg.contains("1.51"), "elongation printed");
         assert!(svg.contains("nc"), "unconverged point marked");
+        assert!(svg.contains("not computed"), "missing point marked");
         assert!(svg.contains("1.51*") || svg.contains("1.51</text>"));
     }
 
