@@ -834,6 +834,55 @@ fn assemble(pts: &[[f64; 3]], tri: &Triangulation, r0: f64) -> Mesh {
     }
 }
 
+/// A unit sphere made by subdividing an octahedron `levels` times (each triangle into four,
+/// new vertices projected onto the sphere): 8 * 4^levels faces, outward oriented; the six
+/// octahedron vertices have coordination 4, all others 6. Exactly reproducible and cheap, so the
+/// tests use it; it is not the study's mesh ([`build`]). Regions are left empty.
+pub fn octasphere(levels: u32) -> Mesh {
+    let mut positions = vec![
+        [1.0, 0.0, 0.0],
+        [-1.0, 0.0, 0.0],
+        [0.0, 1.0, 0.0],
+        [0.0, -1.0, 0.0],
+        [0.0, 0.0, 1.0],
+        [0.0, 0.0, -1.0],
+    ];
+    let mut faces: Vec<[u32; 3]> = vec![
+        [0, 2, 4],
+        [2, 1, 4],
+        [1, 3, 4],
+        [3, 0, 4],
+        [2, 0, 5],
+        [1, 2, 5],
+        [3, 1, 5],
+        [0, 3, 5],
+    ];
+    for _ in 0..levels {
+        let mut midpoint = std::collections::HashMap::new();
+        let mut mid = |a: u32, b: u32, positions: &mut Vec<[f64; 3]>| -> u32 {
+            *midpoint.entry((a.min(b), a.max(b))).or_insert_with(|| {
+                let m = add(positions[a as usize], positions[b as usize]);
+                let n = norm(m);
+                positions.push([m[0] / n, m[1] / n, m[2] / n]);
+                (positions.len() - 1) as u32
+            })
+        };
+        let mut next = Vec::with_capacity(faces.len() * 4);
+        for [a, b, c] in faces {
+            let ab = mid(a, b, &mut positions);
+            let bc = mid(b, c, &mut positions);
+            let ca = mid(c, a, &mut positions);
+            next.extend([[a, ab, ca], [ab, b, bc], [ca, bc, c], [ab, bc, ca]]);
+        }
+        faces = next;
+    }
+    Mesh {
+        positions,
+        faces,
+        ..Default::default()
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

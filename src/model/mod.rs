@@ -297,58 +297,7 @@ pub(crate) mod testutil {
     use crate::mesh::{Mesh, Region, Topology};
 
     pub fn sphere(levels: usize) -> Mesh {
-        let mut positions: Vec<[f64; 3]> = vec![
-            [1.0, 0.0, 0.0],
-            [-1.0, 0.0, 0.0],
-            [0.0, 1.0, 0.0],
-            [0.0, -1.0, 0.0],
-            [0.0, 0.0, 1.0],
-            [0.0, 0.0, -1.0],
-        ];
-        let mut faces: Vec<[u32; 3]> = vec![
-            [0, 2, 4],
-            [2, 1, 4],
-            [1, 3, 4],
-            [3, 0, 4],
-            [2, 0, 5],
-            [1, 2, 5],
-            [3, 1, 5],
-            [0, 3, 5],
-        ];
-        for _ in 0..levels {
-            let mut mid = std::collections::HashMap::new();
-            let mut next = Vec::new();
-            let mut midpoint = |a: u32, b: u32, pos: &mut Vec<[f64; 3]>| -> u32 {
-                let key = (a.min(b), a.max(b));
-                *mid.entry(key).or_insert_with(|| {
-                    let p = pos[a as usize];
-                    let q = pos[b as usize];
-                    let m = [
-                        (p[0] + q[0]) / 2.0,
-                        (p[1] + q[1]) / 2.0,
-                        (p[2] + q[2]) / 2.0,
-                    ];
-                    let r = (m[0] * m[0] + m[1] * m[1] + m[2] * m[2]).sqrt();
-                    pos.push([m[0] / r, m[1] / r, m[2] / r]);
-                    (pos.len() - 1) as u32
-                })
-            };
-            for f in &faces {
-                let ab = midpoint(f[0], f[1], &mut positions);
-                let bc = midpoint(f[1], f[2], &mut positions);
-                let ca = midpoint(f[2], f[0], &mut positions);
-                next.push([f[0], ab, ca]);
-                next.push([ab, f[1], bc]);
-                next.push([ca, bc, f[2]]);
-                next.push([ab, bc, ca]);
-            }
-            faces = next;
-        }
-        let mut m = Mesh {
-            positions,
-            faces,
-            ..Default::default()
-        };
+        let mut m = crate::mesh::sphere::octasphere(levels as u32);
         let lune = |p: [f64; 3]| {
             let phi = p[1].atan2(p[0]).rem_euclid(2.0 * std::f64::consts::PI);
             if phi < 1.2 {

@@ -705,54 +705,7 @@ pub(crate) mod tests {
     use crate::render::colormap::{diverging, sequential, symmetric};
     use crate::render::figure::{fnv1a64, render_rgb, render_svg, Draw};
 
-    /// A unit sphere: an octahedron subdivided `levels` times (each triangle into four),
-    /// projected onto the sphere. 8 * 4^levels faces, outward oriented; the six octahedron
-    /// vertices have coordination 4, the rest 6.
-    pub(crate) fn octasphere(levels: u32) -> Mesh {
-        let mut positions = vec![
-            [1.0, 0.0, 0.0],
-            [-1.0, 0.0, 0.0],
-            [0.0, 1.0, 0.0],
-            [0.0, -1.0, 0.0],
-            [0.0, 0.0, 1.0],
-            [0.0, 0.0, -1.0],
-        ];
-        let mut faces: Vec<[u32; 3]> = vec![
-            [0, 2, 4],
-            [2, 1, 4],
-            [1, 3, 4],
-            [3, 0, 4],
-            [2, 0, 5],
-            [1, 2, 5],
-            [3, 1, 5],
-            [0, 3, 5],
-        ];
-        for _ in 0..levels {
-            let mut midpoint = std::collections::HashMap::new();
-            let mut mid = |a: u32, b: u32, positions: &mut Vec<[f64; 3]>| -> u32 {
-                *midpoint.entry((a.min(b), a.max(b))).or_insert_with(|| {
-                    let (p, q) = (positions[a as usize], positions[b as usize]);
-                    let m = [p[0] + q[0], p[1] + q[1], p[2] + q[2]];
-                    let n = norm(m);
-                    positions.push([m[0] / n, m[1] / n, m[2] / n]);
-                    (positions.len() - 1) as u32
-                })
-            };
-            let mut next = Vec::with_capacity(faces.len() * 4);
-            for [a, b, c] in faces {
-                let ab = mid(a, b, &mut positions);
-                let bc = mid(b, c, &mut positions);
-                let ca = mid(c, a, &mut positions);
-                next.extend([[a, ab, ca], [ab, b, bc], [ca, bc, c], [ab, bc, ca]]);
-            }
-            faces = next;
-        }
-        Mesh {
-            positions,
-            faces,
-            ..Default::default()
-        }
-    }
+    pub(crate) use crate::mesh::sphere::octasphere;
 
     /// The sphere with its lower half pushed up into the upper half: a deep infold whose inner
     /// wall faces the camera from above. Tests that drawing all faces sorted reads correctly.

@@ -1063,6 +1063,70 @@ pub(crate) mod testfns {
             })
         }
     }
+
+    /// A first-order solver as the shared checks call it (`cg_descent` or `lbfgs`).
+    pub(crate) type Solver<O> =
+        fn(&mut O, &mut [f64], &super::Options) -> crate::solve::SolveReport;
+
+    /// The barrier problem, whose line searches meet non-finite trial values: converges to the
+    /// minimizer.
+    pub(crate) fn check_barrier_with_nan_region(name: &str, solve: Solver<Barrier>) {
+        let mut p = Barrier {
+            n: 10,
+            mu: 0.1,
+            nonfinite: 0,
+        };
+        let mut x: Vec<f64> = (1..=10).map(|i| i as f64).collect();
+        let opts = super::Options {
+            gtol: 1e-9,
+            ..super::Options::default()
+        };
+        let r = solve(&mut p, &mut x, &opts);
+        eprintln!("{name} barrier: {r:?}, non-finite trials {}", p.nonfinite);
+        assert_eq!(r.stop, crate::solve::Stop::Converged);
+        let xs = p.xstar();
+        assert!(x.iter().all(|&v| (v - xs).abs() < 1e-8), "x = {x:?}");
+    }
+
+    /// Infimum on the boundary of the domain, where the gradient never vanishes: the solver
+    /// must stop unconverged with a finite, lower value and an iterate inside the domain.
+    pub(crate) fn check_minimizer_outside_domain(name: &str, solve: Solver<BoxedQuadratic>) {
+        let mut p = BoxedQuadratic {
+            n: 3,
+            c: 2.0,
+            lo: -1.0,
+            hi: 1.0,
+            nonfinite: 0,
+        };
+        let mut x = vec![0.0; 3];
+        let f0 = 3.0 * 4.0;
+        let opts = super::Options {
+            max_iterations: 500,
+            ..super::Options::default()
+        };
+        let r = solve(&mut p, &mut x, &opts);
+        eprintln!(
+            "{name} min outside domain: {r:?}, non-finite trials {}",
+            p.nonfinite
+        );
+        assert_ne!(r.stop, crate::solve::Stop::Converged);
+        assert!(r.value.is_finite() && r.value < f0);
+        assert!(x.iter().all(|&v| v.abs() < 1.0));
+    }
+
+    /// An iteration limit of `k` on Rosenbrock: reported as such after exactly `k` iterations.
+    pub(crate) fn check_max_iterations(solve: Solver<Rosenbrock>, k: usize) {
+        let mut p = Rosenbrock::new(2);
+        let mut x = p.start();
+        let opts = super::Options {
+            max_iterations: k,
+            ..super::Options::default()
+        };
+        let r = solve(&mut p, &mut x, &opts);
+        assert_eq!(r.stop, crate::solve::Stop::MaxIterations);
+        assert_eq!(r.iterations, k);
+        assert!(!r.converged());
+    }
 }
 
 #[cfg(test)]
@@ -1245,24 +1309,7 @@ mod tests {
 
     #[test]
     fn barrier_with_nan_region() {
-        let mut p = Barrier {
-            n: 10,
-            mu: 0.1,
-            nonfinite: 0,
-        };
-        let mut x: Vec<f64> = (1..=10).map(|i| i as f64).collect();
-        let opts = Options {
-            gtol: 1e-9,
-            ..Options::default()
-        };
-        let r = cg_descent(&mut p, &mut x, &opts);
-        eprintln!("cg barrier: {r:?}, non-finite trials {}", p.nonfinite);
-        assert_eq!(r.stop, Stop::Converged);
-        let xs = p.xstar();
-        assert!(
-            x.iter().all(|&v| (v - xs).abs() < 1e-8),
-            "x = {x:?}, x* = {xs}"
-        );
+        check_barrier_with_nan_region("cg", cg_descent);
     }
 
     #[test]
@@ -1292,31 +1339,7 @@ mod tests {
 
     #[test]
     fn minimizer_outside_domain_does_not_crash() {
-        // Infimum on the boundary of the domain: the gradient never vanishes.
-        let mut p = BoxedQuadratic {
-            n: 3,
-            c: 2.0,
-            lo: -1.0,
-            hi: 1.0,
-            nonfinite: 0,
-        };
-        let mut x = vec![0.0; 3];
-        let f0 = 3.0 * 4.0;
-        let r = cg_descent(
-            &mut p,
-            &mut x,
-            &Options {
-                max_iterations: 500,
-                ..Options::default()
-            },
-        );
-        eprintln!(
-            "cg min outside domain: {r:?}, non-finite trials {}",
-            p.nonfinite
-        );
-        assert_ne!(r.stop, Stop::Converged);
-        assert!(r.value.is_finite() && r.value < f0);
-        assert!(x.iter().all(|&v| v.abs() < 1.0));
+        check_minimizer_outside_domain("cg", cg_descent);
     }
 
     #[test]
@@ -1368,19 +1391,7 @@ mod tests {
 
     #[test]
     fn max_iterations_is_reported() {
-        let mut p = Rosenbrock::new(2);
-        let mut x = p.start();
-        let r = cg_descent(
-            &mut p,
-            &mut x,
-            &Options {
-                max_iterations: 5,
-                ..Options::default()
-            },
-        );
-        assert_eq!(r.stop, Stop::MaxIterations);
-        assert_eq!(r.iterations, 5);
-        assert!(!r.converged());
+        check_max_iterations(cg_descent, 5);
     }
 
     #[test]

@@ -272,63 +272,16 @@ mod tests {
 
     #[test]
     fn barrier_with_nan_region() {
-        let mut p = Barrier {
-            n: 10,
-            mu: 0.1,
-            nonfinite: 0,
-        };
-        let mut x: Vec<f64> = (1..=10).map(|i| i as f64).collect();
-        let opts = Options {
-            gtol: 1e-9,
-            ..Options::default()
-        };
-        let r = lbfgs(&mut p, &mut x, &opts);
-        eprintln!("lbfgs barrier: {r:?}, non-finite trials {}", p.nonfinite);
-        assert_eq!(r.stop, Stop::Converged);
-        let xs = p.xstar();
-        assert!(x.iter().all(|&v| (v - xs).abs() < 1e-8));
+        check_barrier_with_nan_region("lbfgs", lbfgs);
     }
 
     #[test]
     fn minimizer_outside_domain_does_not_crash() {
-        let mut p = BoxedQuadratic {
-            n: 3,
-            c: 2.0,
-            lo: -1.0,
-            hi: 1.0,
-            nonfinite: 0,
-        };
-        let mut x = vec![0.0; 3];
-        let r = lbfgs(
-            &mut p,
-            &mut x,
-            &Options {
-                max_iterations: 500,
-                ..Options::default()
-            },
-        );
-        eprintln!(
-            "lbfgs min outside domain: {r:?}, non-finite trials {}",
-            p.nonfinite
-        );
-        assert_ne!(r.stop, Stop::Converged);
-        assert!(r.value.is_finite() && r.value < 12.0);
-        assert!(x.iter().all(|&v| v.abs() < 1.0));
+        check_minimizer_outside_domain("lbfgs", lbfgs);
     }
 
     #[test]
     fn max_iterations_is_reported() {
-        let mut p = Rosenbrock::new(2);
-        let mut x = p.start();
-        let r = lbfgs(
-            &mut p,
-            &mut x,
-            &Options {
-                max_iterations: 3,
-                ..Options::default()
-            },
-        );
-        assert_eq!(r.stop, Stop::MaxIterations);
-        assert_eq!(r.iterations, 3);
+        check_max_iterations(lbfgs, 3);
     }
 }
