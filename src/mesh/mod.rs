@@ -368,29 +368,7 @@ mod tests {
 
     /// A regular octahedron, outward oriented.
     pub(crate) fn octahedron() -> Mesh {
-        let positions = vec![
-            [1.0, 0.0, 0.0],
-            [-1.0, 0.0, 0.0],
-            [0.0, 1.0, 0.0],
-            [0.0, -1.0, 0.0],
-            [0.0, 0.0, 1.0],
-            [0.0, 0.0, -1.0],
-        ];
-        let faces = vec![
-            [0, 2, 4],
-            [2, 1, 4],
-            [1, 3, 4],
-            [3, 0, 4],
-            [2, 0, 5],
-            [1, 2, 5],
-            [3, 1, 5],
-            [0, 3, 5],
-        ];
-        Mesh {
-            positions,
-            faces,
-            ..Default::default()
-        }
+        sphere::octasphere(0)
     }
 
     #[test]
