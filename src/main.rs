@@ -193,6 +193,11 @@ enum Cmd {
         /// Data directory (default: data, or data/quick in quick mode).
         #[arg(long)]
         data: Option<PathBuf>,
+        /// Phase scenes only: solve just the grid points with gamma >= this (the cheap part of
+        /// a diagram first); the diagram's CSV is written only once every point is done, until
+        /// then `<scene>_partial.csv` (see `phase-collect`).
+        #[arg(long)]
+        gamma_min: Option<f64>,
     },
     /// Collect the finished points of a phase scene without solving: the diagram's CSVs when
     /// every point is done, else `<scene>_partial.{csv,json}` naming the missing points (drawn
@@ -812,7 +817,12 @@ fn run(cli: Cli) -> Result<()> {
             out,
         } => stability(&scene, quick, &only, out, cli.quiet)?,
         Cmd::Bench { r2, repeats } => bench(r2, repeats)?,
-        Cmd::Run { scene, quick, data } => run_scene(&scene, quick, data, cli.quiet)?,
+        Cmd::Run {
+            scene,
+            quick,
+            data,
+            gamma_min,
+        } => run_scene(&scene, quick, data, gamma_min, cli.quiet)?,
         Cmd::Plan(a) => plan_sweep(a)?,
         Cmd::RunTask { dir, index } => run_task(&dir, index, cli.quiet)?,
         Cmd::Collect { dir } => collect(&dir)?,
@@ -912,12 +922,19 @@ fn run_scene(
     path: &std::path::Path,
     quick: bool,
     data: Option<PathBuf>,
+    gamma_min: Option<f64>,
     quiet: bool,
 ) -> Result<()> {
     use pollen::scene::{stamp, up_to_date, Scene};
     let text = std::fs::read_to_string(path).with_context(|| format!("{}", path.display()))?;
     if pollen::phase::is_phase_scene(&text) {
-        return run_phase(path, quick, data, quiet);
+        return run_phase(path, quick, data, gamma_min, quiet);
+    }
+    if gamma_min.is_some() {
+        bail!(
+            "{}: --gamma-min applies to phase-diagram scenes only",
+            path.display()
+        );
     }
     let scene = Scene::read(path)?;
     let data = data.unwrap_or_else(|| PathBuf::from(if quick { "data/quick" } else { "data" }));
@@ -992,6 +1009,7 @@ fn run_phase(
     path: &std::path::Path,
     quick: bool,
     data: Option<PathBuf>,
+    gamma_min: Option<f64>,
     quiet: bool,
 ) -> Result<()> {
     use pollen::phase::{self, PhaseScene};
@@ -1014,7 +1032,7 @@ fn run_phase(
         b.set_prefix(scene.name.clone());
         b
     };
-    let rep = phase::run(path, &plan, |name, r, k, _| {
+    let progress = |name: &str, r: Option<&phase::PointResult>, k: usize, _: usize| {
         bar.set_position(k as u64);
         match r {
             Some(r) => {
@@ -1033,8 +1051,28 @@ fn run_phase(
             }
             None => bar.set_message(format!("{name}: up to date")),
         }
-    })
-    .with_context(|| format!("phase scene {}", path.display()))?;
+    };
+    if let Some(g) = gamma_min {
+        let start = std::time::Instant::now();
+        let (computed, rep) = phase::run_subset(path, &plan, g, progress)
+            .with_context(|| format!("phase scene {}", path.display()))?;
+        bar.finish_and_clear();
+        eprintln!(
+            "{}: gamma >= {g}: {computed} points computed in {:.1} s; diagram {}/{} done -> {}",
+            scene.name,
+            start.elapsed().as_secs_f64(),
+            rep.done,
+            rep.points,
+            rep.csv.display()
+        );
+        if rep.missing.is_empty() {
+            std::fs::create_dir_all(&plan.out)?;
+            pollen::rundir::write_atomic(&done, format!("{}\n", rep.csv.display()).as_bytes())?;
+        }
+        return Ok(());
+    }
+    let rep = phase::run(path, &plan, progress)
+        .with_context(|| format!("phase scene {}", path.display()))?;
     bar.finish_and_clear();
     eprintln!(
         "{}: {} points ({} computed, {} up to date) in {:.1} s -> {}",

@@ -960,11 +960,76 @@ pub fn run(
 ) -> Result<SweepReport> {
     let start = Instant::now();
     let total = plan.points.len();
+    let computed = solve_points(plan, &plan.points, progress)?;
+    // Every point is done: collect.
+    let results: Vec<PointResult> = plan
+        .points
+        .iter()
+        .map(|p| {
+            cached(plan, p).ok_or_else(|| {
+                Error::Mismatch(format!(
+                    "{}: point result missing after the sweep",
+                    p.name()
+                ))
+            })
+        })
+        .collect::<Result<_>>()?;
+    let csv = write_outputs(
+        scene_path,
+        plan,
+        &plan.ctx.scene,
+        &results,
+        &[],
+        start.elapsed().as_secs_f64(),
+    )?;
+    Ok(SweepReport {
+        points: total,
+        computed,
+        cached: total - computed.min(total),
+        seconds: start.elapsed().as_secs_f64(),
+        csv,
+    })
+}
+
+/// Solve only the grid points with gamma >= `gamma_min` (the cheap part of a diagram first,
+/// say), then collect with [`collect_partial`]: the diagram's CSVs if that completed it,
+/// otherwise the `<scene>_partial` files. Never writes `<scene>.csv` for a subset.
+pub fn run_subset(
+    scene_path: &Path,
+    plan: &PhasePlan,
+    gamma_min: f64,
+    progress: impl Fn(&str, Option<&PointResult>, usize, usize) + Sync,
+) -> Result<(usize, PartialReport)> {
+    let points: Vec<PointSpec> = plan
+        .points
+        .iter()
+        .filter(|p| p.gamma >= gamma_min)
+        .cloned()
+        .collect();
+    if points.is_empty() {
+        return Err(Error::Mismatch(format!(
+            "{}: no grid point has gamma >= {gamma_min}",
+            plan.ctx.scene
+        )));
+    }
+    let computed = solve_points(plan, &points, progress)?;
+    Ok((computed, collect_partial(scene_path, plan)?))
+}
+
+/// Solve every point of `points` (a subset of the plan's, smallest f first) that has no
+/// up-to-date result: the smallest-f points first, keeping their seed shapes for the symmetric
+/// branch of the others at the same gamma. Returns how many points were computed.
+fn solve_points(
+    plan: &PhasePlan,
+    points: &[PointSpec],
+    progress: impl Fn(&str, Option<&PointResult>, usize, usize) + Sync,
+) -> Result<usize> {
+    let total = points.len();
     let done = std::sync::atomic::AtomicUsize::new(0);
     let sweep = Sweep::new(&plan.ctx)?;
     let f_seed = plan.ctx.f_seed;
     let (first, rest): (Vec<&PointSpec>, Vec<&PointSpec>) =
-        plan.points.iter().partition(|p| p.f == f_seed);
+        points.iter().partition(|p| p.f == f_seed);
     let seeds: std::sync::Mutex<std::collections::HashMap<u64, Vec<f64>>> = Default::default();
     let computed = std::sync::atomic::AtomicUsize::new(0);
     let need_seed = |p: &PointSpec| {
@@ -1022,35 +1087,7 @@ pub fn run(
         solve_one(p, seed)?;
         Ok(())
     })?;
-    // Every point is done: collect.
-    let results: Vec<PointResult> = plan
-        .points
-        .iter()
-        .map(|p| {
-            cached(plan, p).ok_or_else(|| {
-                Error::Mismatch(format!(
-                    "{}: point result missing after the sweep",
-                    p.name()
-                ))
-            })
-        })
-        .collect::<Result<_>>()?;
-    let csv = write_outputs(
-        scene_path,
-        plan,
-        &plan.ctx.scene,
-        &results,
-        &[],
-        start.elapsed().as_secs_f64(),
-    )?;
-    let computed = computed.into_inner();
-    Ok(SweepReport {
-        points: total,
-        computed,
-        cached: total - computed.min(total),
-        seconds: start.elapsed().as_secs_f64(),
-        csv,
-    })
+    Ok(computed.into_inner())
 }
 
 /// Columns of [`Row`] that may be empty.
@@ -1592,6 +1629,19 @@ symmetric_from = 0.1
         std::fs::remove_dir_all(dir.join("phase_tiny")).unwrap();
         let err = collect_partial(Path::new("tiny.toml"), &plan).unwrap_err();
         assert!(err.to_string().contains("phase_tiny"), "{err}");
+
+        // A subset run: an empty subset is refused; one covering the grid completes it.
+        let err = run_subset(Path::new("tiny.toml"), &plan, 5000.0, |_, _, _, _| {}).unwrap_err();
+        assert!(err.to_string().contains("gamma >= 5000"), "{err}");
+        assert!(
+            !dir.join("phase_tiny_partial.csv").exists(),
+            "nothing written"
+        );
+        let (computed, rep) =
+            run_subset(Path::new("tiny.toml"), &plan, 1000.0, |_, _, _, _| {}).unwrap();
+        assert_eq!((computed, rep.done), (2, 2));
+        assert_eq!(rep.csv, dir.join("phase_tiny.csv"));
+        assert_eq!(read_csv(&rep.csv).unwrap().len(), 2);
         let _ = std::fs::remove_dir_all(&dir);
     }
 }
