@@ -1089,32 +1089,21 @@ mod tests {
     use crate::rng::Rng;
     use std::path::PathBuf;
 
-    /// A regular octahedron with awkward coordinates and labels.
+    /// The octahedron's connectivity with awkward coordinates and labels.
     fn labelled_octahedron() -> Mesh {
-        let positions = vec![
-            [0.1, 1.0 / 3.0, -0.0],
-            [-1.0, 1e-300, 5e-324],
-            [f64::MAX, 1.0, 2.0f64.sqrt()],
-            [0.0, -1.0, std::f64::consts::PI],
-            [123_456_789.123_456_79, 1e17, 1e-7],
-            [-f64::MIN_POSITIVE, 0.0, -1.0],
-        ];
-        let faces = vec![
-            [0, 2, 4],
-            [2, 1, 4],
-            [1, 3, 4],
-            [3, 0, 4],
-            [2, 0, 5],
-            [1, 2, 5],
-            [3, 1, 5],
-            [0, 3, 5],
-        ];
         use Region::{Aperture as A, Exine as E};
         Mesh {
-            positions,
-            faces,
+            positions: vec![
+                [0.1, 1.0 / 3.0, -0.0],
+                [-1.0, 1e-300, 5e-324],
+                [f64::MAX, 1.0, 2.0f64.sqrt()],
+                [0.0, -1.0, std::f64::consts::PI],
+                [123_456_789.123_456_79, 1e17, 1e-7],
+                [-f64::MIN_POSITIVE, 0.0, -1.0],
+            ],
             vertex_region: vec![E, A, E, E, A, E],
             face_region: vec![A, A, E, E, E, A, E, A],
+            ..crate::mesh::sphere::octasphere(0)
         }
     }
 
