@@ -474,9 +474,9 @@ fn parse_header(bytes: &[u8]) -> R<Header> {
             return Err("header has no end_header".into());
         }
         let rest = &bytes[pos..];
-        let (line, advance) = match rest.iter().position(|&b| b == b'\n') {
-            Some(i) => (&rest[..i], i + 1),
-            None => (rest, rest.len()),
+        let (line, advance, terminated) = match rest.iter().position(|&b| b == b'\n') {
+            Some(i) => (&rest[..i], i + 1, true),
+            None => (rest, rest.len(), false),
         };
         pos += advance;
         line_no += 1;
@@ -495,6 +495,13 @@ fn parse_header(bytes: &[u8]) -> R<Header> {
         let Some(keyword) = tokens.next() else {
             continue; // blank line
         };
+        if !terminated && keyword != "end_header" {
+            // The file ends inside the header: whatever the cut line says is not what the
+            // writer meant (a format name cut to 'binary_little_end', a half number, ...).
+            return Err(format!(
+                "header truncated on line {line_no} (the file ends before end_header)"
+            ));
+        }
         let tokens: Vec<&str> = tokens.collect();
         match keyword {
             "end_header" => break,
@@ -510,7 +517,12 @@ fn parse_header(bytes: &[u8]) -> R<Header> {
                     "ascii" => Encoding::Ascii,
                     "binary_little_endian" => Encoding::BinaryLe,
                     "binary_big_endian" => Encoding::BinaryBe,
-                    other => return Err(format!("unknown format '{}'", show(other))),
+                    other => {
+                        return Err(format!(
+                            "unknown format '{}' on header line {line_no}",
+                            show(other)
+                        ))
+                    }
                 });
             }
             "element" => {
@@ -828,9 +840,9 @@ impl<'a> AsciiBody<'a> {
 
     fn next_line(&mut self) -> Option<&'a [u8]> {
         let rest = self.bytes.get(self.pos..).filter(|r| !r.is_empty())?;
-        let (line, advance) = match rest.iter().position(|&b| b == b'\n') {
-            Some(i) => (&rest[..i], i + 1),
-            None => (rest, rest.len()),
+        let (line, advance, terminated) = match rest.iter().position(|&b| b == b'\n') {
+            Some(i) => (&rest[..i], i + 1, true),
+            None => (rest, rest.len(), false),
         };
         self.pos += advance;
         self.line_no += 1;

@@ -77,6 +77,27 @@ fn header_len(bytes: &[u8]) -> usize {
         + key.len()
 }
 
+/// Every cut inside the header (both formats), not a random sample: a cut mid-word once gave
+/// "unknown format 'binary_little_end'", an error that named neither the truncation nor a line.
+#[test]
+fn every_header_cut_is_named_as_truncated() {
+    let path = Path::new("cut.ply");
+    for binary in [false, true] {
+        let bytes = ply::to_bytes(&meshes()[0], format_of(binary));
+        for at in 0..header_len(&bytes) {
+            let err = read_err(&bytes[..at], path)
+                .unwrap_or_else(|| panic!("a header cut at {at} was accepted"));
+            assert!(!err.contains('\n') && err.contains("cut.ply"), "{err}");
+            assert!(
+                ["truncated", "no end_header", "not a PLY file"]
+                    .iter()
+                    .any(|k| err.contains(k)),
+                "cut at {at} (binary {binary}): {err}"
+            );
+        }
+    }
+}
+
 proptest! {
     #![proptest_config(ProptestConfig { cases: 64, ..ProptestConfig::default() })]
 
