@@ -840,9 +840,9 @@ impl<'a> AsciiBody<'a> {
 
     fn next_line(&mut self) -> Option<&'a [u8]> {
         let rest = self.bytes.get(self.pos..).filter(|r| !r.is_empty())?;
-        let (line, advance, terminated) = match rest.iter().position(|&b| b == b'\n') {
-            Some(i) => (&rest[..i], i + 1, true),
-            None => (rest, rest.len(), false),
+        let (line, advance) = match rest.iter().position(|&b| b == b'\n') {
+            Some(i) => (&rest[..i], i + 1),
+            None => (rest, rest.len()),
         };
         self.pos += advance;
         self.line_no += 1;
