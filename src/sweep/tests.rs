@@ -5,23 +5,10 @@
 use super::*;
 
 /// A 2 x 2 diagram on the coarsest mesh whose larger-f points search the symmetric branch.
-const TINY: &str = r#"
-name = "phase_tiny"
-[mesh]
-r2 = 20.0
-[phase]
-n = 3
-dv = 0.1
-dv_step = 0.05
-[grid]
-f = [0.1, 0.5]
-gamma = [1000, 3000]
-[branch]
-overshoot = 0.05
-jitter_span = 0.05
-jitter_seeds = [1]
-symmetric_from = 0.05
-"#;
+const TINY: &str = include_str!(concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/tests/fixtures/sweep/phase_tiny.toml"
+));
 
 /// 3 x 3 points, never solved (plans and scripts only).
 const GRID: &str = r#"

@@ -4,23 +4,10 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-const TINY: &str = r#"
-name = "phase_tiny"
-[mesh]
-r2 = 20.0
-[phase]
-n = 3
-dv = 0.1
-dv_step = 0.05
-[grid]
-f = [0.1, 0.5]
-gamma = [1000, 3000]
-[branch]
-overshoot = 0.05
-jitter_span = 0.05
-jitter_seeds = [1]
-symmetric_from = 0.05
-"#;
+const TINY: &str = include_str!(concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/tests/fixtures/sweep/phase_tiny.toml"
+));
 
 fn pollen(args: &[&str], env: &[(&str, &str)]) -> Output {
     let mut c = Command::new(env!("CARGO_BIN_EXE_pollen"));
