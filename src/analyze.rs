@@ -22,6 +22,8 @@
 //! [`analysis::classify`] and [`analysis::symmetry_breaking`]: the largest C_n measure of the rest
 //! shape and of the early (Delta V/V0 <= [`FLOOR_DV_MAX`]), converged, nearly symmetric forward
 //! steps. One floor per run, recorded in run.json (`symmetry_floor`) and in every shape JSON.
+//! A fold seeded from a saved shape has no early steps; it inherits the floor of the seed's run
+//! ([`seed_floor`], recorded as `seed_symmetry_floor` in run.json) as the base instead.
 //!
 //! # Re-analysis
 //! [`analyze_dir`] (`pollen analyze DIR`) recomputes every descriptor from the files of an
@@ -133,6 +135,31 @@ pub fn noise_floor(
         .fold(f64::NEG_INFINITY, f64::max);
     let rest = if rest_cn.is_finite() { rest_cn } else { 0.0 };
     rest.max(early)
+}
+
+/// The base of a run's noise floor: the rest shape's C_n measure, raised to the floor of the
+/// run the seed shape came from (if the fold was seeded and that floor is known).
+fn with_seed_floor(rest_cn: f64, seed_floor: Option<f64>) -> f64 {
+    match seed_floor {
+        Some(s) if s.is_finite() => rest_cn.max(s),
+        _ => rest_cn,
+    }
+}
+
+/// The noise floor a fold seeded from the shape file `shape` inherits: the `noise_floor` of the
+/// shape JSON written beside it (`<stem>.json`, as every run directory's `shapes/` holds), or
+/// `None` if there is no such file or it has no finite floor. Not an error: a seed shape from
+/// elsewhere (a hand-made PLY) is allowed, and its fold falls back to the rest floor, as
+/// run.json then records (`seed_symmetry_floor: null`).
+///
+/// Reason: the floor is set by a run's early forward steps ([`noise_floor`]), and a seeded fold
+/// (e.g. continued from Delta V/V0 = 0.35) has none; with the rest floor alone (8e-5 R0 at
+/// (R0/a)^2 = 592.4, against ~8e-3 R0 for the folds up to 0.1) every seeded step classifies as
+/// asymmetric. The seed's run measured the floor of this very pathway, so it is the right one.
+pub fn seed_floor(shape: &Path) -> Option<f64> {
+    let bytes = std::fs::read(shape.with_extension("json")).ok()?;
+    let v: serde_json::Value = serde_json::from_slice(&bytes).ok()?;
+    v.get("noise_floor")?.as_f64().filter(|f| f.is_finite())
 }
 
 /// First forward Delta V/V0 where the C_n measure leaves the noise floor: `(direction, dv, cn)`
@@ -265,12 +292,15 @@ pub struct RunAnalysis {
 }
 
 /// Analyse a computed pathway: the rest shape, then every step (`Pathway::all_shapes`, in
-/// parallel over steps).
+/// parallel over steps). `seed_floor` is the noise floor of the run a seed shape came from
+/// ([`seed_floor`]; `None` for a fold from the rest shape): it raises the floor, because a fold
+/// started past [`FLOOR_DV_MAX`] has no early steps of its own to set it.
 pub fn analyze_pathway(
     rest: &Mesh,
     topo: &Topology,
     apertures: &ApertureSpec,
     path: &Pathway,
+    seed_floor: Option<f64>,
 ) -> Result<RunAnalysis> {
     if path.all_shapes.len() != path.steps.len() {
         return Err(Error::Mismatch(format!(
@@ -288,7 +318,7 @@ pub fn analyze_pathway(
         .map(|(s, x)| describe(&an, &rundir::shape_stem(s.direction, s.dv), x))
         .collect::<Result<_>>()?;
     let floor = noise_floor(
-        rest_d.symmetry.cn,
+        with_seed_floor(rest_d.symmetry.cn, seed_floor),
         path.steps
             .iter()
             .zip(&described)
@@ -583,7 +613,7 @@ pub fn analyze_dir(dir: &Path) -> Result<AnalyzeReport> {
         }
     };
     let floor = noise_floor(
-        rest_d.symmetry.cn,
+        with_seed_floor(rest_d.symmetry.cn, info.seed_symmetry_floor),
         rows.iter()
             .map(|r| (direction_of(r), r.dv, r.converged, r.cn.unwrap_or(f64::NAN))),
     );
@@ -951,6 +981,68 @@ mod tests {
         let cn = h.iter().position(|c| c == "cn").unwrap();
         let cn_02: f64 = recs[2][cn].parse().unwrap();
         assert_eq!(Some(cn_02), rows[2].cn);
+    }
+
+    /// A fold seeded from a saved shape inherits the seed run's floor (it has no early steps of
+    /// its own), records it, and `pollen analyze` reproduces that floor; a seed PLY without a
+    /// shape JSON beside it falls back to the rest floor.
+    #[test]
+    fn seeded_fold_inherits_the_seed_runs_noise_floor() {
+        let base = base_run();
+        let base_info: RunInfo =
+            serde_json::from_slice(&std::fs::read(base.join("run.json")).unwrap()).unwrap();
+        let base_floor = base_info.symmetry_floor.unwrap();
+        let seed = base.join("shapes").join("forward_0.2.ply");
+        assert_eq!(seed_floor(&seed), Some(base_floor));
+        let fold_from = |name: &str, seed: PathBuf| {
+            let out = scratch(name);
+            let spec = FoldSpec {
+                apertures: tricolpate(),
+                material: Material {
+                    gamma: 7000.0,
+                    f: 0.01,
+                },
+                mesh: MeshInput::Sphere { r2: 30.0, seed: 1 },
+                pathway: PathwayOptions {
+                    dv: vec![0.2, 0.25],
+                    save: vec![0.25],
+                    ..Default::default()
+                },
+                seed_shape: Some(seed),
+                out: out.clone(),
+            };
+            study::fold(&spec, |_, _, _| {}).expect("seeded fold");
+            let info: RunInfo =
+                serde_json::from_slice(&std::fs::read(out.join("run.json")).unwrap()).unwrap();
+            (out, info)
+        };
+
+        let (dir, info) = fold_from("seeded", seed.clone());
+        assert_eq!(info.seed_symmetry_floor, Some(base_floor));
+        let floor = info.symmetry_floor.unwrap();
+        assert!(floor >= base_floor, "{floor} < {base_floor}");
+        let shape: ShapeAnalysis = serde_json::from_slice(
+            &std::fs::read(dir.join("shapes").join("forward_0.25.json")).unwrap(),
+        )
+        .unwrap();
+        assert_eq!(shape.noise_floor, floor);
+        let rep = analyze_dir(&dir).unwrap();
+        assert!(!rep.run_json_updated, "{rep:?}");
+
+        // The same shape without its JSON: no inherited floor, the rest shape's is the base.
+        let bare_dir = scratch("bare-seed");
+        std::fs::create_dir_all(&bare_dir).unwrap();
+        let bare = bare_dir.join("seed.ply");
+        std::fs::copy(&seed, &bare).unwrap();
+        assert_eq!(seed_floor(&bare), None);
+        let (dir2, info2) = fold_from("seeded-bare", bare);
+        assert_eq!(info2.seed_symmetry_floor, None);
+        let rest: ShapeAnalysis =
+            serde_json::from_slice(&std::fs::read(dir2.join("rest.json")).unwrap()).unwrap();
+        assert_eq!(info2.symmetry_floor, Some(rest.descriptors.symmetry.cn));
+        for d in [dir, dir2, bare_dir] {
+            std::fs::remove_dir_all(d).unwrap();
+        }
     }
 
     #[test]

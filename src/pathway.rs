@@ -870,7 +870,7 @@ mod tests {
                 ..Default::default()
             };
             let path = run(&model, &model.x_rest, &o, true, |_, _, _| {}).unwrap();
-            let a = crate::analyze::analyze_pathway(&rest, &topo, &spec, &path).unwrap();
+            let a = crate::analyze::analyze_pathway(&rest, &topo, &spec, &path, None).unwrap();
             let last = a.steps.last().unwrap();
             assert!(path.steps.last().unwrap().report.converged);
             assert_eq!(last.dv, 0.35);

@@ -66,6 +66,11 @@ pub struct RunInfo {
     /// R0 units (see [`crate::analyze::noise_floor`]).
     #[serde(default)]
     pub symmetry_floor: Option<f64>,
+    /// The noise floor inherited from the seed shape's run ([`crate::analyze::seed_floor`]),
+    /// R0 units: `symmetry_floor` is at least this. Null for a fold from the rest shape, or a
+    /// seed shape without an analysis beside it (then the rest shape's floor is used).
+    #[serde(default)]
+    pub seed_symmetry_floor: Option<f64>,
 }
 
 /// Results of a fold that run.json holds next to the [`RunInfo`] keys (the two are written
@@ -617,6 +622,7 @@ const RUN_JSON_NULLABLE: &[&str] = &[
     "seed_shape",
     "symmetry_breaking_dv",
     "symmetry_floor",
+    "seed_symmetry_floor",
     "contact",
     "to_min_volume",
     "area_barrier",

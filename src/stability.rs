@@ -981,7 +981,7 @@ fn run_checked(case: &Case, row: &mut CaseRow) -> Result<Vec<StepCheck>> {
     let path = pathway::run(&model, rest.flat(), &case.pathway, true, |_, _, _| {})?;
     row.seconds = t.elapsed().as_secs_f64();
     let t = Instant::now();
-    let analysis = analyze::analyze_pathway(&rest, &topo, &case.apertures, &path)?;
+    let analysis = analyze::analyze_pathway(&rest, &topo, &case.apertures, &path, None)?;
     let mut violations: Vec<String> = Vec::new();
     // Outputs as a run directory writes them: no NaN may reach them.
     let mut rows = rundir::rows(&model, &path, &path.all_shapes);

@@ -103,7 +103,8 @@ pub fn fold(
         None => rest.flat().to_vec(),
     };
     let path = pathway::run(&model, &x0, &spec.pathway, true, &mut progress)?;
-    let analysis = analyze::analyze_pathway(&rest, &topo, &spec.apertures, &path)?;
+    let seed_floor = spec.seed_shape.as_deref().and_then(analyze::seed_floor);
+    let analysis = analyze::analyze_pathway(&rest, &topo, &spec.apertures, &path, seed_floor)?;
     let unconverged: Vec<String> = path
         .unconverged()
         .iter()
@@ -128,6 +129,7 @@ pub fn fold(
         unconverged,
         symmetry_breaking_dv: analysis.symmetry_breaking_dv,
         symmetry_floor: Some(analysis.noise_floor),
+        seed_symmetry_floor: seed_floor,
     };
     let results = RunResults {
         contact: path.contact_summary(),

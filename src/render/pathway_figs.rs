@@ -1296,6 +1296,7 @@ pub(crate) mod tests {
             unconverged,
             symmetry_breaking_dv: None,
             symmetry_floor: None,
+            seed_symmetry_floor: None,
         };
         rundir::write_json(&dir.join("run.json"), &info).expect("run.json");
         info
