@@ -553,13 +553,8 @@ impl<'a> Sweep<'a> {
     }
 
     /// Solve one point. `seed` is the smallest-f forward shape at `symmetric_from` for the same
-    /// gamma (None at the smallest f itself). Returns the result and this point's forward shape
-    /// at `symmetric_from` (the seed for larger f).
-    pub fn solve(
-        &self,
-        p: &PointSpec,
-        seed: Option<&[f64]>,
-    ) -> Result<(PointResult, Option<Vec<f64>>)> {
+    /// gamma (None at the smallest f itself).
+    pub fn solve(&self, p: &PointSpec, seed: Option<&[f64]>) -> Result<Solved> {
         let start = Instant::now();
         let ctx = self.ctx;
         let b = &ctx.branch;
@@ -784,9 +779,23 @@ impl<'a> Sweep<'a> {
             skipped,
             section,
         };
-        let seed_out = shape_at(&fwd, s0).cloned();
-        Ok((result, seed_out))
+        Ok(Solved {
+            seed: shape_at(&fwd, s0).cloned(),
+            answer: x_best.clone(),
+            result,
+        })
     }
+}
+
+/// What [`Sweep::solve`] returns.
+pub struct Solved {
+    pub result: PointResult,
+    /// This point's forward shape at `symmetric_from` (the symmetric-branch seed for larger f at
+    /// the same gamma), if the forward sweep reached it.
+    pub seed: Option<Vec<f64>>,
+    /// The answer's shape (flat coordinates), written as `answer.ply` so that a later pass can
+    /// start the neighbouring points from it.
+    pub answer: Vec<f64>,
 }
 
 /// The shape a pathway (run with `keep_all`) reached at target `v`.
@@ -925,16 +934,24 @@ pub fn write_point_file(dir: &Path, r: &PointResult) -> Result<()> {
     rundir::write_atomic(&path, &bytes)
 }
 
+/// File name of a point's answer shape (not committed: `data/**/*.ply` is ignored).
+pub const ANSWER_FILE: &str = "answer.ply";
+
 /// Write a smallest-f point's seed shape `dir/seed.ply` (binary, so the f64 coordinates read
 /// back exactly), under a temporary name renamed into place.
 pub fn write_seed_file(sweep: &Sweep, dir: &Path, x: &[f64]) -> Result<()> {
+    write_shape_file(sweep, dir, "seed.ply", x)
+}
+
+/// Write the shape `x` (on the sweep's mesh) as the binary PLY `dir/name`, atomically.
+pub fn write_shape_file(sweep: &Sweep, dir: &Path, name: &str, x: &[f64]) -> Result<()> {
     let mut m = sweep.rest.clone();
     for (q, c) in m.positions.iter_mut().zip(x.chunks_exact(3)) {
         *q = [c[0], c[1], c[2]];
     }
     std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
-    let path = dir.join("seed.ply");
-    let tmp = dir.join(format!(".seed.ply.tmp-{}", std::process::id()));
+    let path = dir.join(name);
+    let tmp = dir.join(format!(".{name}.tmp-{}", std::process::id()));
     ply::write(&tmp, &m, ply::PlyFormat::BinaryLittleEndian)?;
     std::fs::rename(&tmp, &path).map_err(|e| {
         let _ = std::fs::remove_file(&tmp);
@@ -1038,7 +1055,12 @@ fn solve_points(
             .any(|q| q.gamma == p.gamma && cached(plan, q).is_none())
     };
     let solve_one = |p: &PointSpec, seed: Option<Vec<f64>>| -> Result<Option<Vec<f64>>> {
-        let (r, s) = sweep.solve(p, seed.as_deref())?;
+        let Solved {
+            result: r,
+            seed: s,
+            answer,
+        } = sweep.solve(p, seed.as_deref())?;
+        write_shape_file(&sweep, &point_dir(plan, p), ANSWER_FILE, &answer)?;
         write_point(plan, p, &r)?;
         computed.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
         let k = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;

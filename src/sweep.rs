@@ -796,7 +796,12 @@ impl Run<'_> {
                     }
                     return Err(Error::Numerical(msg));
                 }
-                let (r, s) = sweep.solve(&p.spec(), seed.as_deref())?;
+                let phase::Solved {
+                    result: r,
+                    seed: s,
+                    answer,
+                } = sweep.solve(&p.spec(), seed.as_deref())?;
+                phase::write_shape_file(sweep, &rdir, phase::ANSWER_FILE, &answer)?;
                 // The local run keeps the seeds of the smallest-f points only; so does this.
                 let seed = match s.filter(|_| p.f == self.plan.context.f_seed) {
                     Some(x) => {
