@@ -20,6 +20,7 @@ pub mod mesh;
 pub mod model;
 pub mod pathway;
 pub mod phase;
+pub mod refine;
 pub mod render;
 pub mod rng;
 pub mod rundir;

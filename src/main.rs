@@ -211,6 +211,24 @@ enum Cmd {
         #[arg(long)]
         data: Option<PathBuf>,
     },
+    /// Neighbour continuation of a phase diagram: every finished point restarted from the
+    /// answers of its grid neighbours (one constrained solve each), a lower answer adopted;
+    /// then the diagram is collected as `phase-collect` does. `pollen run` does this itself
+    /// (scene key `[refine] rounds`).
+    PhaseRefine {
+        /// Phase scene file (pipeline/phase_n<k>.toml).
+        scene: PathBuf,
+        #[arg(long)]
+        quick: bool,
+        /// Data directory (default: data, or data/quick in quick mode).
+        #[arg(long)]
+        data: Option<PathBuf>,
+        /// Rounds (default: the scene's `[refine] rounds`).
+        #[arg(long)]
+        rounds: Option<usize>,
+        #[arg(long)]
+        quiet: bool,
+    },
     /// Stability suite: extreme and stiff folds, each checked independently of the solver
     /// (residuals, lowest tangent eigenvalue, NaN-free outputs), and the buckling of the
     /// homogeneous shell against the thin-shell estimate. Writes cases.csv, steps.csv,
@@ -710,6 +728,19 @@ fn run(cli: Cli) -> Result<()> {
             let fig = pollen::render::fig5_with(&runs, &out, &opts)?;
             println!("{}", fig.svg_path.display());
         }
+        Cmd::PhaseRefine {
+            scene,
+            quick,
+            data,
+            rounds,
+            quiet,
+        } => {
+            let sc = pollen::phase::PhaseScene::read(&scene)?;
+            let data =
+                data.unwrap_or_else(|| PathBuf::from(if quick { "data/quick" } else { "data" }));
+            let plan = sc.plan(&scene, quick, &data)?;
+            refine_phase(&scene, &plan, rounds.unwrap_or(sc.refine.rounds), quiet)?;
+        }
         Cmd::PhaseCollect { scene, quick, data } => {
             let sc = pollen::phase::PhaseScene::read(&scene)?;
             let data =
@@ -1083,8 +1114,59 @@ fn run_phase(
         rep.seconds,
         rep.csv.display()
     );
+    if scene.refine.rounds > 0 {
+        refine_phase(path, &plan, scene.refine.rounds, quiet)?;
+    }
     std::fs::create_dir_all(&plan.out)?;
     pollen::rundir::write_atomic(&done, format!("{}\n", rep.csv.display()).as_bytes())?;
+    Ok(())
+}
+
+/// Neighbour continuation of a phase diagram ([`pollen::refine`]), with a line per solve and a
+/// summary.
+fn refine_phase(
+    path: &std::path::Path,
+    plan: &pollen::phase::PhasePlan,
+    rounds: usize,
+    quiet: bool,
+) -> Result<()> {
+    let progress = |p: &str, q: &str, b: &pollen::phase::Branch| {
+        if !quiet {
+            eprintln!(
+                "  refine {p} from {q}: E {:.4}{} {} {:.0} s",
+                b.energy,
+                if pollen::phase::admissible(b) {
+                    ""
+                } else {
+                    " (not admissible)"
+                },
+                b.regime,
+                b.seconds
+            );
+        }
+    };
+    let (rep, collected) = pollen::refine::refine(path, plan, rounds, progress)
+        .with_context(|| format!("refining phase scene {}", path.display()))?;
+    eprintln!(
+        "refine: {} solves in {} rounds, {:.1} s; {} answers lowered{}",
+        rep.solves,
+        rep.rounds,
+        rep.seconds,
+        rep.improved.len(),
+        if rep.without_answer.is_empty() {
+            String::new()
+        } else {
+            format!(
+                "; {} points have no answer shape to seed from ({})",
+                rep.without_answer.len(),
+                rep.without_answer.join(" ")
+            )
+        }
+    );
+    for (p, b, old, new) in &rep.improved {
+        eprintln!("  {p}: {old:.4} -> {new:.4} ({b})");
+    }
+    println!("{}", collected.csv.display());
     Ok(())
 }
 

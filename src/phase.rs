@@ -61,6 +61,25 @@ pub struct PhaseScene {
     pub grid: PhaseGrid,
     #[serde(default)]
     pub branch: BranchSearch,
+    /// Neighbour continuation after the sweep ([`crate::refine`]). Not part of the points'
+    /// context: refining never invalidates a point's stamp.
+    #[serde(default)]
+    pub refine: RefineSpec,
+}
+
+/// The `[refine]` table of a phase scene.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RefineSpec {
+    /// Rounds of [`crate::refine::refine`] after `pollen run` (0: none). Default 3: round 1
+    /// tries every neighbour pair, the later ones follow the answers that changed.
+    pub rounds: usize,
+}
+
+impl Default for RefineSpec {
+    fn default() -> Self {
+        RefineSpec { rounds: 3 }
+    }
 }
 
 /// Quick-mode overrides (coarse mesh, coarse steps, small grid).
@@ -411,6 +430,11 @@ pub struct Branch {
     /// Volume steps this branch solved and their wall time (s).
     pub steps: usize,
     pub seconds: f64,
+    /// A `neighbour-<point>` branch ([`crate::refine`]): the energy E/rho_ex of the neighbour's
+    /// answer it started from (at the neighbour's material), so that a later refinement knows
+    /// whether that answer has changed since. Absent for the other branches.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub seed_energy: Option<f64>,
 }
 
 /// One loop of the equatorial cross-section of a point's answer (mesh units, centred).
@@ -561,15 +585,7 @@ impl<'a> Sweep<'a> {
         let h = ctx.dv_step;
         let dv = ctx.dv;
         let top = round12(dv + b.overshoot);
-        let model = Model::new(
-            &self.rest,
-            &self.topo,
-            Material {
-                gamma: p.gamma,
-                f: p.f,
-            },
-        )?
-        .with_area_barrier(ctx.area_barrier)?;
+        let model = self.model(p)?;
         let j0 = round12(dv - b.jitter_span);
         let s0 = round12(b.symmetric_from);
         // Forward: every step's shape is kept for the C_n series.
@@ -682,49 +698,11 @@ impl<'a> Sweep<'a> {
         let branches: Vec<Branch> = candidates
             .iter()
             .zip(&described)
-            .map(|(c, (d, cl))| Branch {
-                name: c.name.clone(),
-                energy: model.energy(&c.x).total(),
-                converged: c.converged,
-                kkt: c.kkt,
-                vol_err: c.vol_err,
-                regime: cl.regime,
-                cn: d.symmetry.cn,
-                mirror: d.symmetry.mirror,
-                n_closed: d.closure.n_closed,
-                elongation: d.bbox.elongation,
-                intersections: crate::contact::self_intersections(&self.rest.faces, &c.x).len(),
-                steps: c.steps,
-                seconds: c.seconds,
-            })
+            .map(|(c, (d, cl))| self.branch_of(&model, c, d, cl.regime))
             .collect();
         // The answer: lowest converged energy (lowest kkt if none converged).
         let best = choose(&branches);
-        let (n_branches, energy_gap) = distinct(&branches, b.energy_tol);
-        let (d, cl) = &described[best];
-        let x_best = &candidates[best].x;
-        // The answer's full descriptors (the per-branch ones dropped their sections).
-        let pts: Vec<[f64; 3]> = x_best.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
-        let full = self.analyzer.describe(&pts)?;
-        let parts = model.energy(x_best);
-        for v in [parts.stretch, parts.bend, d.bbox.elongation] {
-            if !v.is_finite() {
-                return Err(Error::Numerical(format!(
-                    "{}: non-finite energy or size in the answer",
-                    p.name()
-                )));
-            }
-        }
-        let section = full
-            .section
-            .loops
-            .iter()
-            .map(|l| SectionPath {
-                points: l.points.clone(),
-                region: l.region.clone(),
-                closed: l.closed,
-            })
-            .collect();
+        let answer = self.answer(&p.name(), &model, best, &candidates[best].x, floor)?;
         // Minimum achievable volume: from the forward pathway's last shape, on past it.
         let (mut min_volume_dv, mut min_volume_stop) = (None, None);
         if ctx.min_volume {
@@ -743,14 +721,86 @@ impl<'a> Sweep<'a> {
                 }
             }
         }
-        let result = PointResult {
+        let x_best = candidates[best].x.clone();
+        let mut result = PointResult {
             stamp: stamp(ctx, p),
             pollen_version: env!("CARGO_PKG_VERSION").into(),
             git_revision: rundir::GIT_REV.into(),
-            n: d.layout.n,
+            n: answer.n,
             f: p.f,
             gamma: p.gamma,
             dv,
+            regime: answer.regime,
+            elongation: answer.elongation,
+            eq_size: answer.eq_size,
+            z_size: answer.z_size,
+            energy: answer.energy,
+            e_stretch: answer.e_stretch,
+            e_bend: answer.e_bend,
+            e_barrier: answer.e_barrier,
+            barrier_faces: answer.barrier_faces,
+            branch: String::new(),
+            n_branches: 0,
+            energy_gap: None,
+            branches_disagree: false,
+            symmetry_breaking_dv,
+            symmetry_floor: floor,
+            reached_dv,
+            min_volume_dv,
+            min_volume_stop,
+            cn: answer.cn,
+            mirror: answer.mirror,
+            n_closed: answer.n_closed,
+            converged: false,
+            intersections: 0,
+            seconds: 0.0,
+            branches,
+            skipped,
+            section: Vec::new(),
+        };
+        answer.apply(&mut result, b.energy_tol);
+        result.seconds = start.elapsed().as_secs_f64();
+        Ok(Solved {
+            seed: shape_at(&fwd, s0).cloned(),
+            answer: x_best,
+            result,
+        })
+    }
+
+    /// The answer fields of a point whose answer is branch `best` with shape `x`, classified
+    /// against the point's noise floor `floor`.
+    pub fn answer(
+        &self,
+        name: &str,
+        model: &Model,
+        best: usize,
+        x: &[f64],
+        floor: f64,
+    ) -> Result<Answer> {
+        let pts: Vec<[f64; 3]> = x.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
+        let d = self.analyzer.describe(&pts)?;
+        let cl = crate::analysis::classify_explained(&d, floor);
+        let parts = model.energy(x);
+        for v in [parts.stretch, parts.bend, d.bbox.elongation] {
+            if !v.is_finite() {
+                return Err(Error::Numerical(format!(
+                    "{name}: non-finite energy or size in the answer"
+                )));
+            }
+        }
+        let section = d
+            .section
+            .loops
+            .iter()
+            .map(|l| SectionPath {
+                points: l.points.clone(),
+                region: l.region.clone(),
+                closed: l.closed,
+            })
+            .collect();
+        Ok(Answer {
+            best,
+            n: d.layout.n,
             regime: cl.regime,
             elongation: d.bbox.elongation,
             eq_size: d.bbox.eq_size,
@@ -759,31 +809,129 @@ impl<'a> Sweep<'a> {
             e_stretch: parts.stretch,
             e_bend: parts.bend,
             e_barrier: parts.barrier,
-            barrier_faces: model.barrier_active_faces(x_best),
-            branch: branches[best].name.clone(),
-            n_branches,
-            energy_gap,
-            branches_disagree: n_branches > 1,
-            symmetry_breaking_dv,
-            symmetry_floor: floor,
-            reached_dv,
-            min_volume_dv,
-            min_volume_stop,
+            barrier_faces: model.barrier_active_faces(x),
             cn: d.symmetry.cn,
             mirror: d.symmetry.mirror,
             n_closed: d.closure.n_closed,
-            converged: admissible(&branches[best]),
-            intersections: branches[best].intersections,
-            seconds: start.elapsed().as_secs_f64(),
-            branches,
-            skipped,
             section,
-        };
-        Ok(Solved {
-            seed: shape_at(&fwd, s0).cloned(),
-            answer: x_best.clone(),
-            result,
         })
+    }
+
+    /// The model of a grid point (the sweep's mesh, the point's material, the scene's barrier).
+    pub fn model(&self, p: &PointSpec) -> Result<Model> {
+        Model::new(
+            &self.rest,
+            &self.topo,
+            Material {
+                gamma: p.gamma,
+                f: p.f,
+            },
+        )?
+        .with_area_barrier(self.ctx.area_barrier)
+    }
+
+    /// A single constrained solve at the diagram's volume from the shape `x0` with the point's
+    /// `model`, classified against the point's noise floor `floor`: the branch `name`
+    /// (converged or not), or None (with the reason in `skipped`) if the solve cannot start.
+    /// Used by [`crate::refine`] to restart a point from a neighbour's answer.
+    pub fn solve_from(
+        &self,
+        name: &str,
+        model: &Model,
+        x0: &[f64],
+        floor: f64,
+        skipped: &mut Vec<String>,
+    ) -> Result<Option<(Branch, Vec<f64>)>> {
+        let t = Instant::now();
+        let dv = self.ctx.dv;
+        let o = self.options(vec![dv], vec![dv]);
+        let Some(path) = self.branch_run(name, model, x0, &o, skipped) else {
+            return Ok(None);
+        };
+        let Some((_, _, x)) = path.shapes.first() else {
+            return Ok(None);
+        };
+        let mut list = Vec::new();
+        Candidate::push(&mut list, name, &path, x, dv, t.elapsed().as_secs_f64());
+        let Some(c) = list.pop() else {
+            return Ok(None);
+        };
+        let d = analyze::describe(&self.analyzer, name, &c.x)?;
+        let cl = crate::analysis::classify_explained(&d, floor);
+        let branch = self.branch_of(model, &c, &d, cl.regime);
+        Ok(Some((branch, c.x)))
+    }
+
+    /// The [`Branch`] record of a candidate with its descriptors `d` and regime.
+    fn branch_of(
+        &self,
+        model: &Model,
+        c: &Candidate,
+        d: &crate::analysis::Descriptors,
+        regime: Regime,
+    ) -> Branch {
+        Branch {
+            name: c.name.clone(),
+            energy: model.energy(&c.x).total(),
+            converged: c.converged,
+            kkt: c.kkt,
+            vol_err: c.vol_err,
+            regime,
+            cn: d.symmetry.cn,
+            mirror: d.symmetry.mirror,
+            n_closed: d.closure.n_closed,
+            elongation: d.bbox.elongation,
+            intersections: crate::contact::self_intersections(&self.rest.faces, &c.x).len(),
+            steps: c.steps,
+            seconds: c.seconds,
+            seed_energy: None,
+        }
+    }
+}
+
+/// The fields of a [`PointResult`] that follow from its answer ([`Sweep::answer`]).
+pub struct Answer {
+    /// Index of the answer in the point's branches.
+    pub best: usize,
+    pub n: usize,
+    pub regime: Regime,
+    pub elongation: f64,
+    pub eq_size: f64,
+    pub z_size: f64,
+    pub energy: f64,
+    pub e_stretch: f64,
+    pub e_bend: f64,
+    pub e_barrier: f64,
+    pub barrier_faces: usize,
+    pub cn: f64,
+    pub mirror: f64,
+    pub n_closed: usize,
+    pub section: Vec<SectionPath>,
+}
+
+impl Answer {
+    /// Write the answer into `r` (whose `branches` it was chosen from), with the branch count
+    /// and gap at the relative energy tolerance `tol`.
+    pub fn apply(self, r: &mut PointResult, tol: f64) {
+        let b = &r.branches[self.best];
+        r.branch = b.name.clone();
+        r.converged = admissible(b);
+        r.intersections = b.intersections;
+        recount(r, tol);
+        r.n = self.n;
+        r.regime = self.regime;
+        r.elongation = self.elongation;
+        r.eq_size = self.eq_size;
+        r.z_size = self.z_size;
+        r.energy = self.energy;
+        r.e_stretch = self.e_stretch;
+        r.e_bend = self.e_bend;
+        r.e_barrier = self.e_barrier;
+        r.barrier_faces = self.barrier_faces;
+        r.cn = self.cn;
+        r.mirror = self.mirror;
+        r.n_closed = self.n_closed;
+        r.section = self.section;
     }
 }
 
@@ -834,8 +982,17 @@ impl Candidate {
     }
 }
 
+/// Recount the distinct branches of `r` (relative energy tolerance `tol`) and the gap from the
+/// lowest to the next, after branches were added.
+pub fn recount(r: &mut PointResult, tol: f64) {
+    let (n_branches, energy_gap) = distinct(&r.branches, tol);
+    r.n_branches = n_branches;
+    r.energy_gap = energy_gap;
+    r.branches_disagree = n_branches > 1;
+}
+
 /// A branch that may be the answer: converged, finite, and not passing through itself.
-fn admissible(b: &Branch) -> bool {
+pub fn admissible(b: &Branch) -> bool {
     b.converged && b.energy.is_finite() && b.intersections == 0
 }
 
@@ -886,17 +1043,14 @@ pub struct SweepReport {
     pub csv: PathBuf,
 }
 
-fn point_dir(plan: &PhasePlan, p: &PointSpec) -> PathBuf {
+/// The directory of a grid point's files.
+pub fn point_dir(plan: &PhasePlan, p: &PointSpec) -> PathBuf {
     plan.out.join(p.name())
 }
 
 /// A cached result whose stamp matches, if any.
-fn cached(plan: &PhasePlan, p: &PointSpec) -> Option<PointResult> {
+pub fn cached(plan: &PhasePlan, p: &PointSpec) -> Option<PointResult> {
     read_point_file(&point_dir(plan, p), &stamp(&plan.ctx, p))
-}
-
-fn write_point(plan: &PhasePlan, p: &PointSpec, r: &PointResult) -> Result<()> {
-    write_point_file(&point_dir(plan, p), r)
 }
 
 fn write_seed(sweep: &Sweep, plan: &PhasePlan, p: &PointSpec, x: &[f64]) -> Result<()> {
@@ -915,6 +1069,11 @@ pub fn read_point_file(dir: &Path, stamp: &str) -> Option<PointResult> {
     let text = std::fs::read_to_string(dir.join("point.json")).ok()?;
     let r: PointResult = serde_json::from_str(&text).ok()?;
     (r.stamp == stamp).then_some(r)
+}
+
+/// Write a point's `point.json` under the plan's data directory.
+pub fn write_point(plan: &PhasePlan, p: &PointSpec, r: &PointResult) -> Result<()> {
+    write_point_file(&point_dir(plan, p), r)
 }
 
 /// Write `dir/point.json` atomically (full precision; NaN refused outside the nullable keys).
@@ -961,7 +1120,12 @@ pub fn write_shape_file(sweep: &Sweep, dir: &Path, name: &str, x: &[f64]) -> Res
 
 /// The seed shape `dir/seed.ply`, if it exists and has the sweep's faces.
 pub fn read_seed_file(sweep: &Sweep, dir: &Path) -> Option<Vec<f64>> {
-    let m = ply::read(&dir.join("seed.ply")).ok()?;
+    read_shape_file(sweep, dir, "seed.ply")
+}
+
+/// The shape `dir/name`, if it exists, reads, and has the sweep's faces.
+pub fn read_shape_file(sweep: &Sweep, dir: &Path, name: &str) -> Option<Vec<f64>> {
+    let m = ply::read(&dir.join(name)).ok()?;
     (m.faces == sweep.rest.faces).then(|| m.flat().to_vec())
 }
 
@@ -1121,6 +1285,7 @@ const ROW_NULLABLE: &[&str] = &[
     "e_backward",
     "e_jitter_min",
     "e_symmetric",
+    "e_neighbour",
 ];
 
 /// One row of `<scene>.csv`.
@@ -1159,6 +1324,10 @@ pub struct Row {
     pub e_barrier: f64,
     #[serde(default)]
     pub barrier_faces: usize,
+    /// Lowest admissible `neighbour-<point>` branch ([`crate::refine`]); empty if the point was
+    /// not refined.
+    #[serde(default)]
+    pub e_neighbour: Option<f64>,
 }
 
 impl From<&PointResult> for Row {
@@ -1199,6 +1368,7 @@ impl From<&PointResult> for Row {
             e_symmetric: e(&|n| n == "symmetric"),
             e_barrier: r.e_barrier,
             barrier_faces: r.barrier_faces,
+            e_neighbour: e(&|n| branch_kind(n) == "neighbour"),
         }
     }
 }
@@ -1244,10 +1414,11 @@ pub struct Provenance {
     pub branch_seconds: std::collections::BTreeMap<String, f64>,
 }
 
-/// Branch kind of a branch name: `jitter-<seed>` counts as `jitter`.
+/// Branch kind of a branch name: `jitter-<seed>` counts as `jitter`, `neighbour-<point>` as
+/// `neighbour`.
 fn branch_kind(name: &str) -> &str {
     name.split_once('-')
-        .filter(|(k, _)| *k == "jitter")
+        .filter(|(k, _)| *k == "jitter" || *k == "neighbour")
         .map_or(name, |(k, _)| k)
 }
 
@@ -1423,27 +1594,31 @@ fn read_rows<T: serde::de::DeserializeOwned>(path: &Path) -> Result<Vec<T>> {
         .collect()
 }
 
+/// A branch record for tests of the answer choice (open, symmetric, no intersections).
+#[cfg(test)]
+pub(crate) fn test_branch(name: &str, energy: f64, converged: bool, kkt: f64) -> Branch {
+    Branch {
+        name: name.into(),
+        energy,
+        converged,
+        kkt,
+        vol_err: 0.0,
+        regime: Regime::Open,
+        cn: 0.0,
+        mirror: 0.0,
+        n_closed: 0,
+        elongation: 1.0,
+        intersections: 0,
+        steps: 1,
+        seconds: 0.0,
+        seed_energy: None,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    fn branch(name: &str, energy: f64, converged: bool, kkt: f64) -> Branch {
-        Branch {
-            name: name.into(),
-            energy,
-            converged,
-            kkt,
-            vol_err: 0.0,
-            regime: Regime::Open,
-            cn: 0.0,
-            mirror: 0.0,
-            n_closed: 0,
-            elongation: 1.0,
-            intersections: 0,
-            steps: 1,
-            seconds: 0.0,
-        }
-    }
+    use crate::phase::test_branch as branch;
 
     #[test]
     fn the_answer_is_the_lowest_converged_branch() {

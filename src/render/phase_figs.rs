@@ -508,6 +508,7 @@ mod tests {
             e_symmetric: None,
             e_barrier: 0.0,
             barrier_faces: 0,
+            e_neighbour: None,
         }
     }
 

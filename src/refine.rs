@@ -1,0 +1,377 @@
+//! Neighbour continuation of a phase diagram: every grid point restarted from the answers of
+//! its grid neighbours.
+//!
+//! # Why
+//! The branch search of [`crate::phase`] starts every point from the sphere (plus restarts near
+//! the target volume). Each point is blind to what its neighbours found: at n = 3, f = 0.2 the
+//! answer's energy doubles from gamma = 3000 (a cup, E/rho_ex 21.9) to 5000 (elongated, 39.5),
+//! which suggests a low branch that the search at gamma = 5000 never reaches. The SI's remedy,
+//! done by hand, is to seed a shape from another solution; this is that, for every pair of
+//! neighbours and recorded.
+//!
+//! # What it does
+//! For a point P and each grid neighbour Q (same f and the next gamma up or down, or same gamma
+//! and the next f), a single constrained solve at the diagram's volume with P's material,
+//! started from Q's answer shape (`answer.ply`, written by every point since this existed): the
+//! branch `neighbour-<Q>` of P, recorded with the energy of the answer it started from
+//! (`seed_energy`). The branch replaces P's answer only if it is admissible (converged, no
+//! self-intersection) and lower than the current answer by more than the scene's relative
+//! `energy_tol` (or the current answer is not admissible): a branch that merely finds the same
+//! minimum again does not flip the answer. Rounds are Jacobi sweeps, so the result does not
+//! depend on the order or the thread count: round 1 tries every neighbour pair, round k only the
+//! pairs whose source answer changed in round k - 1, until nothing changes or the round limit.
+//! A pair already tried from the same source answer (same `seed_energy`) is not tried again, so
+//! a second refinement of an unchanged diagram solves nothing.
+//!
+//! # Limits
+//! Only points with an `answer.ply` (not committed; written by the sweep) and a converged
+//! answer seed their neighbours; points without one are reported. The stamp of a refined point
+//! is unchanged (the grid point is the same), its `seconds` include the refinement's solves.
+
+use crate::error::Result;
+use crate::phase::{self, Branch, PhasePlan, PointResult, PointSpec, Sweep, ANSWER_FILE};
+use rayon::prelude::*;
+use std::path::Path;
+use std::time::Instant;
+
+/// Name of the branch of a point started from the answer of `q`.
+pub fn branch_name(q: &PointSpec) -> String {
+    format!("neighbour-{}", q.name())
+}
+
+/// Grid neighbours of every point of `points` (indices into it): same f and adjacent gamma, or
+/// same gamma and adjacent f, adjacency taken over the values present in `points`.
+pub fn neighbours(points: &[PointSpec]) -> Vec<Vec<usize>> {
+    let sorted = |key: fn(&PointSpec) -> f64| {
+        let mut v: Vec<f64> = points.iter().map(key).collect();
+        v.sort_by(f64::total_cmp);
+        v.dedup();
+        v
+    };
+    let fs = sorted(|p| p.f);
+    let gs = sorted(|p| p.gamma);
+    let index = |v: &[f64], x: f64| v.iter().position(|&y| y == x);
+    let at: Vec<(usize, usize)> = points
+        .iter()
+        .map(|p| {
+            (
+                index(&fs, p.f).expect("f listed"),
+                index(&gs, p.gamma).expect("gamma listed"),
+            )
+        })
+        .collect();
+    at.iter()
+        .map(|&(i, j)| {
+            (0..points.len())
+                .filter(|&k| {
+                    let (a, b) = at[k];
+                    (a == i && b.abs_diff(j) == 1) || (b == j && a.abs_diff(i) == 1)
+                })
+                .collect()
+        })
+        .collect()
+}
+
+/// What [`refine`] did.
+#[derive(Clone, Debug, Default)]
+pub struct RefineReport {
+    /// Rounds that solved something.
+    pub rounds: usize,
+    /// Single solves started (one per point and neighbour tried).
+    pub solves: usize,
+    /// Points whose answer changed: (point, new branch, old E/rho_ex, new E/rho_ex).
+    pub improved: Vec<(String, String, f64, f64)>,
+    /// Points done but without a usable answer shape (no `answer.ply`, or one whose energy
+    /// does not match its point.json): they are refined but seed no neighbour.
+    pub without_answer: Vec<String>,
+    /// Wall time of the refinement (s).
+    pub seconds: f64,
+}
+
+/// One neighbour solve's outcome for a point.
+struct Tried {
+    branch: Branch,
+    x: Vec<f64>,
+}
+
+/// Refine the finished points of a diagram with their neighbours' answers (see the module
+/// docs), at most `rounds` rounds, then collect the diagram ([`phase::collect_partial`]).
+/// `progress` gets (point, neighbour, the branch) after every solve.
+pub fn refine(
+    scene_path: &Path,
+    plan: &PhasePlan,
+    rounds: usize,
+    progress: impl Fn(&str, &str, &Branch) + Sync,
+) -> Result<(RefineReport, phase::PartialReport)> {
+    let start = Instant::now();
+    let sweep = Sweep::new(&plan.ctx)?;
+    let tol = plan.ctx.branch.energy_tol;
+    let points = &plan.points;
+    let mut results: Vec<Option<PointResult>> =
+        points.iter().map(|p| phase::cached(plan, p)).collect();
+    let mut report = RefineReport::default();
+    let mut answers: Vec<Option<Vec<f64>>> = Vec::with_capacity(points.len());
+    for (p, r) in points.iter().zip(&results) {
+        let x = match r {
+            Some(r) => usable_answer(&sweep, plan, p, r)?,
+            None => None,
+        };
+        if r.is_some() && x.is_none() {
+            report.without_answer.push(p.name());
+        }
+        answers.push(x);
+    }
+    let nbrs = neighbours(points);
+    let mut changed = vec![true; points.len()];
+    for _ in 0..rounds {
+        // The pairs to try: P done, Q with an admissible answer that changed last round, and
+        // not yet tried from this very answer.
+        let tasks: Vec<(usize, Vec<usize>)> = (0..points.len())
+            .filter_map(|i| {
+                let r = results[i].as_ref()?;
+                let qs: Vec<usize> = nbrs[i]
+                    .iter()
+                    .copied()
+                    .filter(|&j| changed[j] && answers[j].is_some())
+                    // An answer that came from Q stays as it is (retrying Q would replace
+                    // the record the answer fields describe).
+                    .filter(|&j| r.branch != branch_name(&points[j]))
+                    .filter(|&j| {
+                        let q = results[j].as_ref().expect("an answer has a result");
+                        q.converged && !tried_from(r, &branch_name(&points[j]), q.energy)
+                    })
+                    .collect();
+                (!qs.is_empty()).then_some((i, qs))
+            })
+            .collect();
+        if tasks.is_empty() {
+            break;
+        }
+        report.rounds += 1;
+        report.solves += tasks.iter().map(|t| t.1.len()).sum::<usize>();
+        let outcomes: Vec<(usize, Vec<Tried>, Vec<String>)> = tasks
+            .par_iter()
+            .map(|(i, qs)| -> Result<_> {
+                let p = &points[*i];
+                let r = results[*i].as_ref().expect("task has a result");
+                let model = sweep.model(p)?;
+                let mut tried = Vec::new();
+                let mut skipped = Vec::new();
+                for &j in qs {
+                    let name = branch_name(&points[j]);
+                    let x0 = answers[j].as_ref().expect("task source has an answer");
+                    let solved =
+                        sweep.solve_from(&name, &model, x0, r.symmetry_floor, &mut skipped)?;
+                    if let Some((mut branch, x)) = solved {
+                        branch.seed_energy = results[j].as_ref().map(|q| q.energy);
+                        progress(&p.name(), &points[j].name(), &branch);
+                        tried.push(Tried { branch, x });
+                    }
+                }
+                Ok((*i, tried, skipped))
+            })
+            .collect::<Result<_>>()?;
+        // Apply the round (Jacobi: every solve above started from the answers before it).
+        let mut next = vec![false; points.len()];
+        for (i, tried, skipped) in outcomes {
+            let p = &points[i];
+            let model = sweep.model(p)?;
+            let r = results[i].as_mut().expect("outcome has a result");
+            let old = (r.branch.clone(), r.energy, r.converged);
+            let mut adopt: Option<(usize, Vec<f64>)> = None;
+            for t in tried {
+                r.seconds += t.branch.seconds;
+                r.branches.retain(|b| b.name != t.branch.name);
+                r.branches.push(t.branch);
+                let k = r.branches.len() - 1;
+                let b = &r.branches[k];
+                let current = adopt
+                    .as_ref()
+                    .map_or((old.1, old.2), |(a, _)| (r.branches[*a].energy, true));
+                if replaces(current, b, tol) {
+                    adopt = Some((k, t.x));
+                }
+            }
+            r.skipped.extend(skipped);
+            match adopt {
+                Some((k, x)) => {
+                    let a = sweep.answer(&p.name(), &model, k, &x, r.symmetry_floor)?;
+                    a.apply(r, tol);
+                    phase::write_shape_file(&sweep, &phase::point_dir(plan, p), ANSWER_FILE, &x)?;
+                    report
+                        .improved
+                        .push((p.name(), r.branch.clone(), old.1, r.energy));
+                    answers[i] = Some(x);
+                    next[i] = true;
+                }
+                None => {
+                    // A removed-and-re-added branch may have been the answer: keep it pointing
+                    // at the same name, and recount the levels.
+                    phase::recount(r, tol);
+                }
+            }
+            phase::write_point(plan, p, r)?;
+        }
+        changed = next;
+    }
+    report.seconds = start.elapsed().as_secs_f64();
+    let collected = phase::collect_partial(scene_path, plan)?;
+    Ok((report, collected))
+}
+
+/// Whether the branch `b` replaces the current answer `(energy, admissible)`: `b` is admissible
+/// and either the answer is not, or `b` is lower by more than the relative tolerance `tol`.
+fn replaces(current: (f64, bool), b: &Branch, tol: f64) -> bool {
+    let (e, ok) = current;
+    phase::admissible(b) && (!ok || e - b.energy > tol * e.abs().max(1e-12))
+}
+
+/// Whether `r` already has the branch `name` started from an answer of energy `source`.
+fn tried_from(r: &PointResult, name: &str, source: f64) -> bool {
+    r.branches.iter().any(|b| {
+        b.name == name
+            && b.seed_energy
+                .is_some_and(|e| (e - source).abs() <= 1e-12 * source.abs().max(1.0))
+    })
+}
+
+/// The point's answer shape if `answer.ply` exists and its energy is the one point.json
+/// records (relative 1e-9; a stale file from another run is not used).
+fn usable_answer(
+    sweep: &Sweep,
+    plan: &PhasePlan,
+    p: &PointSpec,
+    r: &PointResult,
+) -> Result<Option<Vec<f64>>> {
+    let Some(x) = phase::read_shape_file(sweep, &phase::point_dir(plan, p), ANSWER_FILE) else {
+        return Ok(None);
+    };
+    let e = sweep.model(p)?.energy(&x).total();
+    Ok(((e - r.energy).abs() <= 1e-9 * r.energy.abs().max(1.0)).then_some(x))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn grid(fs: &[f64], gs: &[f64]) -> Vec<PointSpec> {
+        fs.iter()
+            .flat_map(|&f| gs.iter().map(move |&gamma| PointSpec { f, gamma }))
+            .collect()
+    }
+
+    fn branch(energy: f64, converged: bool) -> Branch {
+        phase::test_branch("neighbour-f0.1_g300", energy, converged, 1e-8)
+    }
+
+    #[test]
+    fn a_neighbour_branch_replaces_only_a_clearly_higher_or_unconverged_answer() {
+        let tol = 1e-6;
+        assert!(replaces((10.0, true), &branch(9.0, true), tol));
+        // The same minimum found again (within the tolerance) does not flip the answer.
+        assert!(!replaces((10.0, true), &branch(10.0 - 1e-7, true), tol));
+        assert!(!replaces((10.0, true), &branch(11.0, true), tol));
+        // An unconverged branch never becomes the answer; any admissible one replaces an
+        // inadmissible answer, even a higher one.
+        assert!(!replaces((10.0, true), &branch(1.0, false), tol));
+        assert!(replaces((10.0, false), &branch(11.0, true), tol));
+        let mut crossing = branch(1.0, true);
+        crossing.intersections = 2;
+        assert!(!replaces((10.0, true), &crossing, tol));
+    }
+
+    #[test]
+    fn neighbours_are_the_adjacent_grid_values() {
+        let pts = grid(&[0.01, 0.1, 0.02], &[3000.0, 300.0]);
+        let names = |i: usize| -> Vec<String> {
+            let mut v: Vec<String> = neighbours(&pts)[i].iter().map(|&k| pts[k].name()).collect();
+            v.sort();
+            v
+        };
+        // f sorted: 0.01, 0.02, 0.1; gamma: 300, 3000.
+        assert_eq!(pts[0].name(), "f0.01_g3000");
+        assert_eq!(names(0), ["f0.01_g300", "f0.02_g3000"]);
+        assert_eq!(pts[4].name(), "f0.02_g3000");
+        assert_eq!(names(4), ["f0.01_g3000", "f0.02_g300", "f0.1_g3000"]);
+        // A subset: the adjacency is over the values present.
+        let sub = grid(&[0.01, 0.1], &[300.0]);
+        assert_eq!(neighbours(&sub), [vec![1], vec![0]]);
+        assert_eq!(branch_name(&sub[1]), "neighbour-f0.1_g300");
+    }
+
+    /// The tiny 2 x 2 diagram of the sweep tests, run and refined: every neighbour pair is
+    /// tried once, the answers never rise, each answer file is the recorded answer, and a
+    /// second refinement solves nothing.
+    #[test]
+    fn a_tiny_diagram_refines_every_neighbour_pair_once() {
+        let dir = std::env::temp_dir().join(format!("pollen-refine-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let scene =
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/sweep/phase_tiny.toml");
+        let sc = phase::PhaseScene::read(&scene).unwrap();
+        let plan = sc.plan(&scene, false, &dir).unwrap();
+        phase::run(&scene, &plan, |_, _, _, _| {}).unwrap();
+        let before: Vec<PointResult> = plan
+            .points
+            .iter()
+            .map(|p| phase::cached(&plan, p).unwrap())
+            .collect();
+        assert!(before.iter().all(|r| r.converged), "tiny points converge");
+
+        let calls = std::sync::atomic::AtomicUsize::new(0);
+        let (rep, collected) = refine(&scene, &plan, 3, |_, _, _| {
+            calls.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        })
+        .unwrap();
+        assert!(rep.without_answer.is_empty(), "{rep:?}");
+        // 2 x 2 grid: 8 directed neighbour pairs in round 1, then only the pairs whose source
+        // answer changed.
+        assert!(rep.solves >= 8, "{rep:?}");
+        assert_eq!(calls.into_inner(), rep.solves, "every solve started");
+        assert_eq!(collected.done, 4);
+        let sweep = Sweep::new(&plan.ctx).unwrap();
+        for (p, old) in plan.points.iter().zip(&before) {
+            let r = phase::cached(&plan, p).expect("a refined point keeps its stamp");
+            let mut tried: Vec<&str> = r
+                .branches
+                .iter()
+                .filter(|b| b.name.starts_with("neighbour-"))
+                .map(|b| b.name.as_str())
+                .collect();
+            tried.sort();
+            let mut want: Vec<String> = neighbours(&plan.points)
+                [plan.points.iter().position(|q| q == p).unwrap()]
+            .iter()
+            .map(|&k| branch_name(&plan.points[k]))
+            .collect();
+            want.sort();
+            // A neighbour whose answer became this point's is not retried, so at most once each.
+            assert_eq!(tried, want, "{}", p.name());
+            assert!(
+                r.energy <= old.energy,
+                "{}: {} > {}",
+                p.name(),
+                r.energy,
+                old.energy
+            );
+            assert!(r.converged);
+            let x =
+                phase::read_shape_file(&sweep, &phase::point_dir(&plan, p), ANSWER_FILE).unwrap();
+            let e = sweep.model(p).unwrap().energy(&x).total();
+            assert!((e - r.energy).abs() <= 1e-9 * r.energy, "{}", p.name());
+            for b in r
+                .branches
+                .iter()
+                .filter(|b| b.name.starts_with("neighbour-"))
+            {
+                assert!(b.seed_energy.is_some_and(f64::is_finite), "{b:?}");
+            }
+        }
+        let rows = phase::read_csv(&collected.csv).unwrap();
+        assert!(rows.iter().all(|r| r.e_neighbour.is_some()), "{rows:?}");
+
+        let (again, _) = refine(&scene, &plan, 3, |_, _, _| {}).unwrap();
+        assert_eq!(again.solves, 0, "{again:?}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
