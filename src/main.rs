@@ -1263,6 +1263,15 @@ fn collect(dir: &std::path::Path) -> Result<()> {
          one's end; {:.1} s of point time)",
         rep.scene, rep.done, rep.points, rep.sweep_seconds, rep.point_seconds
     );
+    if let Some(r) = &rep.refined {
+        println!(
+            "refine: {} solves in {} rounds, {:.1} s; {} answers lowered",
+            r.solves,
+            r.rounds,
+            r.seconds,
+            r.improved.len()
+        );
+    }
     for g in &rep.gaps {
         match &g.error {
             Some(e) => println!("failed  task {}  {}  {}: {e}", g.task, g.point, g.id),

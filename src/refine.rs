@@ -29,9 +29,11 @@
 //! is unchanged (the grid point is the same), its `seconds` include the refinement's solves.
 
 use crate::error::Result;
-use crate::phase::{self, Branch, PhasePlan, PointResult, PointSpec, Sweep, ANSWER_FILE};
+use crate::phase::{
+    self, Branch, PhaseContext, PhasePlan, PointResult, PointSpec, Sweep, ANSWER_FILE,
+};
 use rayon::prelude::*;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 /// Name of the branch of a point started from the answer of `q`.
@@ -73,7 +75,7 @@ pub fn neighbours(points: &[PointSpec]) -> Vec<Vec<usize>> {
 }
 
 /// What [`refine`] did.
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug, Default, serde::Serialize)]
 pub struct RefineReport {
     /// Rounds that solved something.
     pub rounds: usize,
@@ -103,17 +105,39 @@ pub fn refine(
     rounds: usize,
     progress: impl Fn(&str, &str, &Branch) + Sync,
 ) -> Result<(RefineReport, phase::PartialReport)> {
+    let dirs: Vec<PathBuf> = plan
+        .points
+        .iter()
+        .map(|p| phase::point_dir(plan, p))
+        .collect();
+    let report = refine_dirs(&plan.ctx, &plan.points, &dirs, rounds, progress)?;
+    let collected = phase::collect_partial(scene_path, plan)?;
+    Ok((report, collected))
+}
+
+/// [`refine`] on points whose files live in `dirs` (one per point: `point.json` with the
+/// point's stamp, `answer.ply`), without collecting; the cluster path ([`crate::sweep`]) keeps
+/// its results under other directories than a local run.
+pub fn refine_dirs(
+    ctx: &PhaseContext,
+    points: &[PointSpec],
+    dirs: &[PathBuf],
+    rounds: usize,
+    progress: impl Fn(&str, &str, &Branch) + Sync,
+) -> Result<RefineReport> {
     let start = Instant::now();
-    let sweep = Sweep::new(&plan.ctx)?;
-    let tol = plan.ctx.branch.energy_tol;
-    let points = &plan.points;
-    let mut results: Vec<Option<PointResult>> =
-        points.iter().map(|p| phase::cached(plan, p)).collect();
+    let sweep = Sweep::new(ctx)?;
+    let tol = ctx.branch.energy_tol;
+    let mut results: Vec<Option<PointResult>> = points
+        .iter()
+        .zip(dirs)
+        .map(|(p, d)| phase::read_point_file(d, &phase::stamp(ctx, p)))
+        .collect();
     let mut report = RefineReport::default();
     let mut answers: Vec<Option<Vec<f64>>> = Vec::with_capacity(points.len());
-    for (p, r) in points.iter().zip(&results) {
+    for ((p, r), d) in points.iter().zip(&results).zip(dirs) {
         let x = match r {
-            Some(r) => usable_answer(&sweep, plan, p, r)?,
+            Some(r) => usable_answer(&sweep, d, p, r)?,
             None => None,
         };
         if r.is_some() && x.is_none() {
@@ -197,7 +221,7 @@ pub fn refine(
                 Some((k, x)) => {
                     let a = sweep.answer(&p.name(), &model, k, &x, r.symmetry_floor)?;
                     a.apply(r, tol);
-                    phase::write_shape_file(&sweep, &phase::point_dir(plan, p), ANSWER_FILE, &x)?;
+                    phase::write_shape_file(&sweep, &dirs[i], ANSWER_FILE, &x)?;
                     report
                         .improved
                         .push((p.name(), r.branch.clone(), old.1, r.energy));
@@ -210,13 +234,12 @@ pub fn refine(
                     phase::recount(r, tol);
                 }
             }
-            phase::write_point(plan, p, r)?;
+            phase::write_point_file(&dirs[i], r)?;
         }
         changed = next;
     }
     report.seconds = start.elapsed().as_secs_f64();
-    let collected = phase::collect_partial(scene_path, plan)?;
-    Ok((report, collected))
+    Ok(report)
 }
 
 /// Whether the branch `b` replaces the current answer `(energy, admissible)`: `b` is admissible
@@ -239,11 +262,11 @@ fn tried_from(r: &PointResult, name: &str, source: f64) -> bool {
 /// records (relative 1e-9; a stale file from another run is not used).
 fn usable_answer(
     sweep: &Sweep,
-    plan: &PhasePlan,
+    dir: &Path,
     p: &PointSpec,
     r: &PointResult,
 ) -> Result<Option<Vec<f64>>> {
-    let Some(x) = phase::read_shape_file(sweep, &phase::point_dir(plan, p), ANSWER_FILE) else {
+    let Some(x) = phase::read_shape_file(sweep, dir, ANSWER_FILE) else {
         return Ok(None);
     };
     let e = sweep.model(p)?.energy(&x).total();

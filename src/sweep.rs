@@ -18,7 +18,7 @@
 //! point is solved by the same [`Sweep::solve`] and written by the same
 //! [`phase::write_point_file`], and the CSVs come from the same [`phase::write_outputs`]. So the
 //! merged CSV equals the local one value for value; only the `seconds` column (each point's
-//! wall time) and the provenance JSON's timings differ. Two things had to be carried over:
+//! wall time) and the provenance JSON's timings differ. Three things had to be carried over:
 //! - **Seeds.** Where a point's forward shape is not C_n symmetric, its symmetric branch starts
 //!   from the smallest-f point's forward shape at the same gamma. The plan therefore puts the
 //!   smallest-f points in wave 0 and the others in wave 1 (`submit.sh` submits wave 1 after
@@ -31,6 +31,10 @@
 //!   of chunks summed in a fixed order ([`crate::model::GRADIENT_CHUNKS`]), so results
 //!   are bit-identical on any thread count. The plan still records a count (`threads`,
 //!   default 2) and runs every task in a pool of that size: it sets the CPUs a task asks for.
+//! - **Refinement.** A local `pollen run` ends with the neighbour continuation
+//!   ([`crate::refine`]); `collect` runs the same [`crate::refine::refine_dirs`] on the results
+//!   directories once every point is done (each point's `answer.ply` travels beside its
+//!   point.json), before writing the CSVs.
 //!
 //! # Files of a sweep directory
 //! `plan.json` (the [`SweepPlan`]: what `run-task` and `collect` read), `tasks.tsv` (one line per
@@ -160,6 +164,11 @@ pub struct SweepPlan {
     pub context: PhaseContext,
     /// In the phase plan's order (smallest f first), which is the CSV's row order.
     pub points: Vec<PlannedPoint>,
+    /// Rounds of neighbour continuation `collect` runs once every point is done (the scene's
+    /// `[refine] rounds`, [`crate::refine`]), as a local `pollen run` does; 0 in a plan
+    /// written before it existed.
+    #[serde(default)]
+    pub refine_rounds: usize,
     pub tasks: Vec<Task>,
     pub slurm: SweepOptions,
 }
@@ -170,7 +179,9 @@ impl SweepPlan {
         let scene = PhaseScene::read(scene_file)?;
         // The data directory of a local run does not enter the plan (outputs go to the sweep).
         let plan = scene.plan(scene_file, quick, Path::new("data"))?;
-        SweepPlan::new(&plan, scene_file, quick, opts)
+        let mut sweep = SweepPlan::new(&plan, scene_file, quick, opts)?;
+        sweep.refine_rounds = scene.refine.rounds;
+        Ok(sweep)
     }
 
     /// Group a resolved phase plan into waves and array tasks of `opts.chunk` points.
@@ -228,6 +239,7 @@ impl SweepPlan {
             threads: slurm.threads,
             context: ctx.clone(),
             points,
+            refine_rounds: 0,
             tasks,
             slurm,
         })
@@ -941,6 +953,9 @@ pub struct CollectReport {
     /// times (s), over the points done.
     pub sweep_seconds: f64,
     pub point_seconds: f64,
+    /// The neighbour continuation run on the complete results (None: not complete, or the
+    /// plan's `refine_rounds` is 0).
+    pub refined: Option<crate::refine::RefineReport>,
 }
 
 impl CollectReport {
@@ -993,6 +1008,35 @@ pub fn collect(dir: &Path) -> Result<CollectReport> {
         }
     }
     let sweep_seconds = if last >= first { last - first } else { 0.0 };
+    let mut refined = None;
+    if gaps.is_empty() && plan.refine_rounds > 0 {
+        // The neighbour continuation of a local run, on the results directories; then the
+        // refined point files are read back.
+        let specs: Vec<PointSpec> = plan.points.iter().map(PlannedPoint::spec).collect();
+        let dirs: Vec<PathBuf> = plan.points.iter().map(|p| result_dir(dir, &p.id)).collect();
+        let rep = crate::refine::refine_dirs(
+            &plan.context,
+            &specs,
+            &dirs,
+            plan.refine_rounds,
+            |_, _, _| {},
+        )?;
+        results = plan
+            .points
+            .iter()
+            .zip(&dirs)
+            .map(|(p, d)| {
+                phase::read_point_file(d, &p.id).ok_or_else(|| {
+                    Error::Mismatch(format!(
+                        "{}: point.json unreadable after refining",
+                        d.display()
+                    ))
+                })
+            })
+            .collect::<Result<_>>()?;
+        point_seconds += rep.seconds;
+        refined = Some(rep);
+    }
     let csv = if gaps.is_empty() {
         let pp = plan.phase_plan(dir);
         Some(phase::write_outputs(
@@ -1010,6 +1054,7 @@ pub fn collect(dir: &Path) -> Result<CollectReport> {
         scene: plan.scene.clone(),
         points: plan.points.len(),
         done: results.len(),
+        refined,
         gaps,
         csv,
         sweep_seconds,
