@@ -23,9 +23,14 @@
 //! distinct branch is marked `branches_disagree`, and the gap to the next branch is recorded.
 //! A point with no converged branch is written with `converged = false` and its best attempt.
 //!
+//! After the sweep, `pollen run` restarts every point from its grid neighbours' answers
+//! ([`crate::refine`], branches `neighbour-<point>`; scene table `[refine]`), which is where a
+//! point learns of a low branch that only its neighbour's search reached.
+//!
 //! # Files
 //! `<data>/<scene>/<point>/point.json` per grid point (with its stamp: a point whose stamp is
-//! unchanged is not recomputed, so a killed sweep restarts where it stopped), the
+//! unchanged is not recomputed, so a killed sweep restarts where it stopped), its answer's shape
+//! `answer.ply` (not committed; the refinement's seeds), the
 //! smallest-f points' seed shapes `seed.ply` (not committed: recomputed when needed), and, once
 //! every point is done, `<data>/<scene>.csv` (one row per point), `<data>/<scene>_sections.csv`
 //! (the equatorial cross-section of every answer, for the figures) and `<data>/<scene>.json`

@@ -201,21 +201,8 @@ pub fn refine_dirs(
             let p = &points[i];
             let model = sweep.model(p)?;
             let r = results[i].as_mut().expect("outcome has a result");
-            let old = (r.branch.clone(), r.energy, r.converged);
-            let mut adopt: Option<(usize, Vec<f64>)> = None;
-            for t in tried {
-                r.seconds += t.branch.seconds;
-                r.branches.retain(|b| b.name != t.branch.name);
-                r.branches.push(t.branch);
-                let k = r.branches.len() - 1;
-                let b = &r.branches[k];
-                let current = adopt
-                    .as_ref()
-                    .map_or((old.1, old.2), |(a, _)| (r.branches[*a].energy, true));
-                if replaces(current, b, tol) {
-                    adopt = Some((k, t.x));
-                }
-            }
+            let old_energy = r.energy;
+            let adopt = record_round(r, tried, tol);
             r.skipped.extend(skipped);
             match adopt {
                 Some((k, x)) => {
@@ -224,15 +211,11 @@ pub fn refine_dirs(
                     phase::write_shape_file(&sweep, &dirs[i], ANSWER_FILE, &x)?;
                     report
                         .improved
-                        .push((p.name(), r.branch.clone(), old.1, r.energy));
+                        .push((p.name(), r.branch.clone(), old_energy, r.energy));
                     answers[i] = Some(x);
                     next[i] = true;
                 }
-                None => {
-                    // A removed-and-re-added branch may have been the answer: keep it pointing
-                    // at the same name, and recount the levels.
-                    phase::recount(r, tol);
-                }
+                None => phase::recount(r, tol),
             }
             phase::write_point_file(&dirs[i], r)?;
         }
@@ -240,6 +223,29 @@ pub fn refine_dirs(
     }
     report.seconds = start.elapsed().as_secs_f64();
     Ok(report)
+}
+
+/// Record one round's neighbour branches in `r` (a branch of the same name from an earlier
+/// round is replaced; the answer is never among those, see the task filter) and pick the one
+/// that replaces the answer, if any: the lowest admissible one that [`replaces`] it. Returns its
+/// index in `r.branches` (after all of the round's branches are in place) and its shape.
+fn record_round(r: &mut PointResult, tried: Vec<Tried>, tol: f64) -> Option<(usize, Vec<f64>)> {
+    r.branches
+        .retain(|b| !tried.iter().any(|t| t.branch.name == b.name));
+    let mut adopt: Option<(usize, Vec<f64>)> = None;
+    let answer = (r.energy, r.converged);
+    for t in tried {
+        r.seconds += t.branch.seconds;
+        let current = adopt
+            .as_ref()
+            .map_or(answer, |(a, _)| (r.branches[*a].energy, true));
+        let better = replaces(current, &t.branch, tol);
+        r.branches.push(t.branch);
+        if better {
+            adopt = Some((r.branches.len() - 1, t.x));
+        }
+    }
+    adopt
 }
 
 /// Whether the branch `b` replaces the current answer `(energy, admissible)`: `b` is admissible
@@ -301,6 +307,63 @@ mod tests {
         let mut crossing = branch(1.0, true);
         crossing.intersections = 2;
         assert!(!replaces((10.0, true), &crossing, tol));
+    }
+
+    /// A round that retries one neighbour and adopts another: the adopted index still points
+    /// at the adopted branch once the retried one's old record is replaced (a bug seen at
+    /// n = 3, f = 0.2: the answer was named after the wrong neighbour).
+    #[test]
+    fn a_round_names_the_branch_it_adopts() {
+        let mut old_b = branch(41.0, true);
+        old_b.name = "neighbour-f0.2_g10000".into();
+        let mut r = PointResult {
+            branches: vec![phase::test_branch("forward", 41.6, true, 1e-8), old_b],
+            energy: 41.6,
+            converged: true,
+            ..tiny_result()
+        };
+        let tried = |name: &str, e: f64| {
+            let mut b = branch(e, true);
+            b.name = name.into();
+            Tried {
+                branch: b,
+                x: vec![e],
+            }
+        };
+        let round = vec![
+            tried("neighbour-f0.2_g5000", 25.2),
+            tried("neighbour-f0.2_g10000", 41.62),
+        ];
+        let (k, x) = record_round(&mut r, round, 1e-6).expect("25.2 replaces 41.6");
+        assert_eq!(r.branches[k].name, "neighbour-f0.2_g5000");
+        assert_eq!(x, [25.2]);
+        let names: Vec<&str> = r.branches.iter().map(|b| b.name.as_str()).collect();
+        assert_eq!(
+            names,
+            ["forward", "neighbour-f0.2_g5000", "neighbour-f0.2_g10000"],
+            "the retried branch is replaced, not duplicated"
+        );
+        // The lowest of several clearly lower branches wins, whatever their order.
+        let round = vec![tried("neighbour-a", 30.0), tried("neighbour-b", 20.0)];
+        let (k, _) = record_round(&mut r, round, 1e-6).unwrap();
+        assert_eq!(r.branches[k].name, "neighbour-b");
+        let round = vec![tried("neighbour-c", 20.0), tried("neighbour-d", 30.0)];
+        let (k, _) = record_round(&mut r, round, 1e-6).unwrap();
+        assert_eq!(r.branches[k].name, "neighbour-c");
+    }
+
+    /// A point result with nothing in it but its branches' place (for [`record_round`]).
+    fn tiny_result() -> PointResult {
+        serde_json::from_value(serde_json::json!({
+            "stamp": "s", "pollen_version": "t", "git_revision": "t", "n": 3, "f": 0.2,
+            "gamma": 7000.0, "dv": 0.35, "regime": "asymmetric", "elongation": 1.0,
+            "eq_size": 1.0, "z_size": 1.0, "energy": 1.0, "e_stretch": 0.5, "e_bend": 0.5,
+            "branch": "forward", "n_branches": 1, "energy_gap": null,
+            "branches_disagree": false, "symmetry_breaking_dv": null, "symmetry_floor": 1e-3,
+            "reached_dv": 0.35, "cn": 0.0, "mirror": 0.0, "n_closed": 0, "converged": true,
+            "intersections": 0, "seconds": 1.0, "branches": [], "skipped": [], "section": []
+        }))
+        .expect("a valid point result")
     }
 
     #[test]
