@@ -788,29 +788,38 @@ mod tests {
         d
     }
 
+    /// A coarse tricolpate fold (gamma 7000, f 0.01, (R0/a)^2 = 30) into the scratch directory
+    /// `name`, over the volumes `dv`, saving `save`, optionally from a seed shape.
+    fn coarse_fold(
+        name: &str,
+        dv: Vec<f64>,
+        save: Vec<f64>,
+        seed_shape: Option<PathBuf>,
+    ) -> PathBuf {
+        let out = scratch(name);
+        let spec = FoldSpec {
+            apertures: tricolpate(),
+            material: Material {
+                gamma: 7000.0,
+                f: 0.01,
+            },
+            mesh: MeshInput::Sphere { r2: 30.0, seed: 1 },
+            pathway: PathwayOptions {
+                dv,
+                save,
+                ..Default::default()
+            },
+            seed_shape,
+            out: out.clone(),
+        };
+        study::fold(&spec, |_, _, _| {}).expect("fold");
+        out
+    }
+
     /// One coarse fold shared by the tests (never modified: tests work on copies).
     fn base_run() -> &'static Path {
         static RUN: OnceLock<PathBuf> = OnceLock::new();
-        RUN.get_or_init(|| {
-            let out = scratch("base");
-            let spec = FoldSpec {
-                apertures: tricolpate(),
-                material: Material {
-                    gamma: 7000.0,
-                    f: 0.01,
-                },
-                mesh: MeshInput::Sphere { r2: 30.0, seed: 1 },
-                pathway: PathwayOptions {
-                    dv: vec![0.0, 0.1, 0.2],
-                    save: vec![0.0, 0.2],
-                    ..Default::default()
-                },
-                seed_shape: None,
-                out: out.clone(),
-            };
-            study::fold(&spec, |_, _, _| {}).expect("fold");
-            out
-        })
+        RUN.get_or_init(|| coarse_fold("base", vec![0.0, 0.1, 0.2], vec![0.0, 0.2], None))
     }
 
     fn copy_dir(from: &Path, to: &Path) {
@@ -995,23 +1004,7 @@ mod tests {
         let seed = base.join("shapes").join("forward_0.2.ply");
         assert_eq!(seed_floor(&seed), Some(base_floor));
         let fold_from = |name: &str, seed: PathBuf| {
-            let out = scratch(name);
-            let spec = FoldSpec {
-                apertures: tricolpate(),
-                material: Material {
-                    gamma: 7000.0,
-                    f: 0.01,
-                },
-                mesh: MeshInput::Sphere { r2: 30.0, seed: 1 },
-                pathway: PathwayOptions {
-                    dv: vec![0.2, 0.25],
-                    save: vec![0.25],
-                    ..Default::default()
-                },
-                seed_shape: Some(seed),
-                out: out.clone(),
-            };
-            study::fold(&spec, |_, _, _| {}).expect("seeded fold");
+            let out = coarse_fold(name, vec![0.2, 0.25], vec![0.25], Some(seed));
             let info: RunInfo =
                 serde_json::from_slice(&std::fs::read(out.join("run.json")).unwrap()).unwrap();
             (out, info)

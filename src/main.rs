@@ -202,27 +202,14 @@ enum Cmd {
     /// Collect the finished points of a phase scene without solving: the diagram's CSVs when
     /// every point is done, else `<scene>_partial.{csv,json}` naming the missing points (drawn
     /// by `figure-phase --data <data>/<scene>_partial`).
-    PhaseCollect {
-        /// Phase scene file (pipeline/phase_n<k>.toml).
-        scene: PathBuf,
-        #[arg(long)]
-        quick: bool,
-        /// Data directory (default: data, or data/quick in quick mode).
-        #[arg(long)]
-        data: Option<PathBuf>,
-    },
+    PhaseCollect(PhaseSceneArgs),
     /// Neighbour continuation of a phase diagram: every finished point restarted from the
     /// answers of its grid neighbours (one constrained solve each), a lower answer adopted;
     /// then the diagram is collected as `phase-collect` does. `pollen run` does this itself
     /// (scene key `[refine] rounds`).
     PhaseRefine {
-        /// Phase scene file (pipeline/phase_n<k>.toml).
-        scene: PathBuf,
-        #[arg(long)]
-        quick: bool,
-        /// Data directory (default: data, or data/quick in quick mode).
-        #[arg(long)]
-        data: Option<PathBuf>,
+        #[command(flatten)]
+        at: PhaseSceneArgs,
         /// Rounds (default: the scene's `[refine] rounds`).
         #[arg(long)]
         rounds: Option<usize>,
@@ -275,6 +262,31 @@ enum Cmd {
 }
 
 /// `pollen plan`: a phase scene as a Slurm array (see src/sweep.rs).
+/// A phase scene and where its data live (`phase-collect`, `phase-refine`).
+#[derive(clap::Args)]
+struct PhaseSceneArgs {
+    /// Phase scene file (pipeline/phase_n<k>.toml).
+    scene: PathBuf,
+    #[arg(long)]
+    quick: bool,
+    /// Data directory (default: data, or data/quick in quick mode).
+    #[arg(long)]
+    data: Option<PathBuf>,
+}
+
+impl PhaseSceneArgs {
+    /// The scene and its plan in the chosen mode and data directory.
+    fn plan(&self) -> Result<(pollen::phase::PhaseScene, pollen::phase::PhasePlan)> {
+        let sc = pollen::phase::PhaseScene::read(&self.scene)?;
+        let data = self
+            .data
+            .clone()
+            .unwrap_or_else(|| PathBuf::from(if self.quick { "data/quick" } else { "data" }));
+        let plan = sc.plan(&self.scene, self.quick, &data)?;
+        Ok((sc, plan))
+    }
+}
+
 #[derive(clap::Args)]
 struct PlanArgs {
     /// Phase scene file (pipeline/phase_n*.toml).
@@ -728,25 +740,13 @@ fn run(cli: Cli) -> Result<()> {
             let fig = pollen::render::fig5_with(&runs, &out, &opts)?;
             println!("{}", fig.svg_path.display());
         }
-        Cmd::PhaseRefine {
-            scene,
-            quick,
-            data,
-            rounds,
-            quiet,
-        } => {
-            let sc = pollen::phase::PhaseScene::read(&scene)?;
-            let data =
-                data.unwrap_or_else(|| PathBuf::from(if quick { "data/quick" } else { "data" }));
-            let plan = sc.plan(&scene, quick, &data)?;
-            refine_phase(&scene, &plan, rounds.unwrap_or(sc.refine.rounds), quiet)?;
+        Cmd::PhaseRefine { at, rounds, quiet } => {
+            let (sc, plan) = at.plan()?;
+            refine_phase(&at.scene, &plan, rounds.unwrap_or(sc.refine.rounds), quiet)?;
         }
-        Cmd::PhaseCollect { scene, quick, data } => {
-            let sc = pollen::phase::PhaseScene::read(&scene)?;
-            let data =
-                data.unwrap_or_else(|| PathBuf::from(if quick { "data/quick" } else { "data" }));
-            let plan = sc.plan(&scene, quick, &data)?;
-            let rep = pollen::phase::collect_partial(&scene, &plan)?;
+        Cmd::PhaseCollect(at) => {
+            let (sc, plan) = at.plan()?;
+            let rep = pollen::phase::collect_partial(&at.scene, &plan)?;
             let missing: Vec<String> = rep.missing.iter().map(|p| p.name()).collect();
             eprintln!(
                 "{}: {}/{} points done{}",

@@ -707,7 +707,6 @@ impl<'a> Sweep<'a> {
             .collect();
         // The answer: lowest converged energy (lowest kkt if none converged).
         let best = choose(&branches);
-        let answer = self.answer(&p.name(), &model, best, &candidates[best].x, floor)?;
         // Minimum achievable volume: from the forward pathway's last shape, on past it.
         let (mut min_volume_dv, mut min_volume_stop) = (None, None);
         if ctx.min_volume {
@@ -727,23 +726,24 @@ impl<'a> Sweep<'a> {
             }
         }
         let x_best = candidates[best].x.clone();
+        // The answer fields are filled in by `set_answer` below.
         let mut result = PointResult {
             stamp: stamp(ctx, p),
             pollen_version: env!("CARGO_PKG_VERSION").into(),
             git_revision: rundir::GIT_REV.into(),
-            n: answer.n,
+            n: 0,
             f: p.f,
             gamma: p.gamma,
             dv,
-            regime: answer.regime,
-            elongation: answer.elongation,
-            eq_size: answer.eq_size,
-            z_size: answer.z_size,
-            energy: answer.energy,
-            e_stretch: answer.e_stretch,
-            e_bend: answer.e_bend,
-            e_barrier: answer.e_barrier,
-            barrier_faces: answer.barrier_faces,
+            regime: Regime::Asymmetric,
+            elongation: 0.0,
+            eq_size: 0.0,
+            z_size: 0.0,
+            energy: 0.0,
+            e_stretch: 0.0,
+            e_bend: 0.0,
+            e_barrier: 0.0,
+            barrier_faces: 0,
             branch: String::new(),
             n_branches: 0,
             energy_gap: None,
@@ -753,9 +753,9 @@ impl<'a> Sweep<'a> {
             reached_dv,
             min_volume_dv,
             min_volume_stop,
-            cn: answer.cn,
-            mirror: answer.mirror,
-            n_closed: answer.n_closed,
+            cn: 0.0,
+            mirror: 0.0,
+            n_closed: 0,
             converged: false,
             intersections: 0,
             seconds: 0.0,
@@ -763,7 +763,7 @@ impl<'a> Sweep<'a> {
             skipped,
             section: Vec::new(),
         };
-        answer.apply(&mut result, b.energy_tol);
+        self.set_answer(&mut result, &model, best, &x_best)?;
         result.seconds = start.elapsed().as_secs_f64();
         Ok(Solved {
             seed: shape_at(&fwd, s0).cloned(),
@@ -772,28 +772,47 @@ impl<'a> Sweep<'a> {
         })
     }
 
-    /// The answer fields of a point whose answer is branch `best` with shape `x`, classified
-    /// against the point's noise floor `floor`.
-    pub fn answer(
+    /// Make branch `best` of `r`, with shape `x`, the answer: every answer field of `r`
+    /// (regime against the point's noise floor `r.symmetry_floor`, sizes, energies, the
+    /// cross-section) and the branch count and gap at the scene's energy tolerance.
+    pub fn set_answer(
         &self,
-        name: &str,
+        r: &mut PointResult,
         model: &Model,
         best: usize,
         x: &[f64],
-        floor: f64,
-    ) -> Result<Answer> {
+    ) -> Result<()> {
         let pts: Vec<[f64; 3]> = x.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
         let d = self.analyzer.describe(&pts)?;
-        let cl = crate::analysis::classify_explained(&d, floor);
+        let cl = crate::analysis::classify_explained(&d, r.symmetry_floor);
         let parts = model.energy(x);
         for v in [parts.stretch, parts.bend, d.bbox.elongation] {
             if !v.is_finite() {
                 return Err(Error::Numerical(format!(
-                    "{name}: non-finite energy or size in the answer"
+                    "f{}_g{}: non-finite energy or size in the answer",
+                    r.f, r.gamma
                 )));
             }
         }
-        let section = d
+        let b = &r.branches[best];
+        r.branch = b.name.clone();
+        r.converged = admissible(b);
+        r.intersections = b.intersections;
+        recount(r, self.ctx.branch.energy_tol);
+        r.n = d.layout.n;
+        r.regime = cl.regime;
+        r.elongation = d.bbox.elongation;
+        r.eq_size = d.bbox.eq_size;
+        r.z_size = d.bbox.z_size;
+        r.energy = parts.total();
+        r.e_stretch = parts.stretch;
+        r.e_bend = parts.bend;
+        r.e_barrier = parts.barrier;
+        r.barrier_faces = model.barrier_active_faces(x);
+        r.cn = d.symmetry.cn;
+        r.mirror = d.symmetry.mirror;
+        r.n_closed = d.closure.n_closed;
+        r.section = d
             .section
             .loops
             .iter()
@@ -803,23 +822,7 @@ impl<'a> Sweep<'a> {
                 closed: l.closed,
             })
             .collect();
-        Ok(Answer {
-            best,
-            n: d.layout.n,
-            regime: cl.regime,
-            elongation: d.bbox.elongation,
-            eq_size: d.bbox.eq_size,
-            z_size: d.bbox.z_size,
-            energy: parts.total(),
-            e_stretch: parts.stretch,
-            e_bend: parts.bend,
-            e_barrier: parts.barrier,
-            barrier_faces: model.barrier_active_faces(x),
-            cn: d.symmetry.cn,
-            mirror: d.symmetry.mirror,
-            n_closed: d.closure.n_closed,
-            section,
-        })
+        Ok(())
     }
 
     /// The model of a grid point (the sweep's mesh, the point's material, the scene's barrier).
@@ -891,52 +894,6 @@ impl<'a> Sweep<'a> {
             seconds: c.seconds,
             seed_energy: None,
         }
-    }
-}
-
-/// The fields of a [`PointResult`] that follow from its answer ([`Sweep::answer`]).
-pub struct Answer {
-    /// Index of the answer in the point's branches.
-    pub best: usize,
-    pub n: usize,
-    pub regime: Regime,
-    pub elongation: f64,
-    pub eq_size: f64,
-    pub z_size: f64,
-    pub energy: f64,
-    pub e_stretch: f64,
-    pub e_bend: f64,
-    pub e_barrier: f64,
-    pub barrier_faces: usize,
-    pub cn: f64,
-    pub mirror: f64,
-    pub n_closed: usize,
-    pub section: Vec<SectionPath>,
-}
-
-impl Answer {
-    /// Write the answer into `r` (whose `branches` it was chosen from), with the branch count
-    /// and gap at the relative energy tolerance `tol`.
-    pub fn apply(self, r: &mut PointResult, tol: f64) {
-        let b = &r.branches[self.best];
-        r.branch = b.name.clone();
-        r.converged = admissible(b);
-        r.intersections = b.intersections;
-        recount(r, tol);
-        r.n = self.n;
-        r.regime = self.regime;
-        r.elongation = self.elongation;
-        r.eq_size = self.eq_size;
-        r.z_size = self.z_size;
-        r.energy = self.energy;
-        r.e_stretch = self.e_stretch;
-        r.e_bend = self.e_bend;
-        r.e_barrier = self.e_barrier;
-        r.barrier_faces = self.barrier_faces;
-        r.cn = self.cn;
-        r.mirror = self.mirror;
-        r.n_closed = self.n_closed;
-        r.section = self.section;
     }
 }
 

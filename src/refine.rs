@@ -206,8 +206,7 @@ pub fn refine_dirs(
             r.skipped.extend(skipped);
             match adopt {
                 Some((k, x)) => {
-                    let a = sweep.answer(&p.name(), &model, k, &x, r.symmetry_floor)?;
-                    a.apply(r, tol);
+                    sweep.set_answer(r, &model, k, &x)?;
                     phase::write_shape_file(&sweep, &dirs[i], ANSWER_FILE, &x)?;
                     report
                         .improved
