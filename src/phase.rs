@@ -76,14 +76,17 @@ pub struct PhaseScene {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct RefineSpec {
-    /// Rounds of [`crate::refine::refine`] after `pollen run` (0: none). Default 3: round 1
-    /// tries every neighbour pair, the later ones follow the answers that changed.
+    /// Most rounds of [`crate::refine::refine`] after `pollen run` (0: none). Round 1 tries
+    /// every neighbour pair, the later ones only the pairs whose source answer changed, and the
+    /// refinement stops as soon as a round changes nothing. Default 20: a low branch found at
+    /// one point can travel the length of the paper's grid (8 gamma + 7 f values) before the
+    /// cap; it is a safety bound, not a tuning knob.
     pub rounds: usize,
 }
 
 impl Default for RefineSpec {
     fn default() -> Self {
-        RefineSpec { rounds: 3 }
+        RefineSpec { rounds: 20 }
     }
 }
 

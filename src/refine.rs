@@ -157,9 +157,6 @@ pub fn refine_dirs(
                     .iter()
                     .copied()
                     .filter(|&j| changed[j] && answers[j].is_some())
-                    // An answer that came from Q stays as it is (retrying Q would replace
-                    // the record the answer fields describe).
-                    .filter(|&j| r.branch != branch_name(&points[j]))
                     .filter(|&j| {
                         let q = results[j].as_ref().expect("an answer has a result");
                         q.converged && !tried_from(r, &branch_name(&points[j]), q.energy)
@@ -224,23 +221,40 @@ pub fn refine_dirs(
     Ok(report)
 }
 
-/// Record one round's neighbour branches in `r` (a branch of the same name from an earlier
-/// round is replaced; the answer is never among those, see the task filter) and pick the one
-/// that replaces the answer, if any: the lowest admissible one that [`replaces`] it. Returns its
-/// index in `r.branches` (after all of the round's branches are in place) and its shape.
+/// Record one round's neighbour branches in `r` and pick the one that replaces the answer,
+/// if any: the lowest admissible one that [`replaces`] it. A branch of the same name from an
+/// earlier round is replaced by the new one, except the answer's own record when its neighbour
+/// was retried (from a changed answer) without gain: that record stays, since the answer fields
+/// describe it, and only its `seed_energy` moves to the source just tried, so the same pair is
+/// not tried again. Returns the adopted branch's index in `r.branches` (once every branch of the
+/// round is in place) and its shape.
 fn record_round(r: &mut PointResult, tried: Vec<Tried>, tol: f64) -> Option<(usize, Vec<f64>)> {
-    r.branches
-        .retain(|b| !tried.iter().any(|t| t.branch.name == b.name));
-    let mut adopt: Option<(usize, Vec<f64>)> = None;
-    let answer = (r.energy, r.converged);
-    for t in tried {
+    let mut best: Option<usize> = None;
+    for (k, t) in tried.iter().enumerate() {
+        let current = best.map_or((r.energy, r.converged), |b| (tried[b].branch.energy, true));
+        if replaces(current, &t.branch, tol) {
+            best = Some(k);
+        }
+    }
+    let answer_name = r.branch.clone();
+    let keeps_old = |k: usize, t: &Tried| t.branch.name == answer_name && best != Some(k);
+    r.branches.retain(|b| {
+        !tried
+            .iter()
+            .enumerate()
+            .any(|(k, t)| t.branch.name == b.name && !keeps_old(k, t))
+    });
+    let mut adopt = None;
+    for (k, t) in tried.into_iter().enumerate() {
         r.seconds += t.branch.seconds;
-        let current = adopt
-            .as_ref()
-            .map_or(answer, |(a, _)| (r.branches[*a].energy, true));
-        let better = replaces(current, &t.branch, tol);
+        if keeps_old(k, &t) {
+            if let Some(b) = r.branches.iter_mut().find(|b| b.name == answer_name) {
+                b.seed_energy = t.branch.seed_energy;
+            }
+            continue;
+        }
         r.branches.push(t.branch);
-        if better {
+        if best == Some(k) {
             adopt = Some((r.branches.len() - 1, t.x));
         }
     }
@@ -349,6 +363,26 @@ mod tests {
         let round = vec![tried("neighbour-c", 20.0), tried("neighbour-d", 30.0)];
         let (k, _) = record_round(&mut r, round, 1e-6).unwrap();
         assert_eq!(r.branches[k].name, "neighbour-c");
+
+        // The answer came from neighbour-c; c is retried from a changed answer and finds a
+        // higher state: the answer's record stays (with the new source energy), nothing is
+        // adopted, and nothing is duplicated.
+        r.branch = "neighbour-c".into();
+        r.energy = 20.0;
+        let mut again = tried("neighbour-c", 26.0);
+        again.branch.seed_energy = Some(7.0);
+        let n_before = r.branches.len();
+        assert!(record_round(&mut r, vec![again], 1e-6).is_none());
+        assert_eq!(r.branches.len(), n_before);
+        let c = r.branches.iter().find(|b| b.name == "neighbour-c").unwrap();
+        assert_eq!((c.energy, c.seed_energy), (20.0, Some(7.0)));
+        // Retried with a gain, it is replaced and adopted.
+        let (k, _) = record_round(&mut r, vec![tried("neighbour-c", 18.0)], 1e-6).unwrap();
+        assert_eq!(
+            (r.branches[k].name.as_str(), r.branches[k].energy),
+            ("neighbour-c", 18.0)
+        );
+        assert_eq!(r.branches.len(), n_before);
     }
 
     /// A point result with nothing in it but its branches' place (for [`record_round`]).
