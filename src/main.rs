@@ -1148,7 +1148,12 @@ fn refine_phase(
     let (rep, collected) = pollen::refine::refine(path, plan, rounds, progress)
         .with_context(|| format!("refining phase scene {}", path.display()))?;
     eprintln!(
-        "refine: {} solves in {} rounds, {:.1} s; {} answers lowered{}",
+        "refine{}: {} solves in {} rounds, {:.1} s; {} answers lowered{}",
+        if rep.cached {
+            " (up to date: the refinement of these search results is on disk)"
+        } else {
+            ""
+        },
         rep.solves,
         rep.rounds,
         rep.seconds,

@@ -1044,9 +1044,14 @@ pub fn write_point(plan: &PhasePlan, p: &PointSpec, r: &PointResult) -> Result<(
 /// Write `dir/point.json` atomically (full precision; NaN refused outside the nullable keys).
 pub fn write_point_file(dir: &Path, r: &PointResult) -> Result<()> {
     std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
-    let path = dir.join("point.json");
+    write_result_file(&dir.join("point.json"), r)
+}
+
+/// Write a [`PointResult`] to `path` atomically (full precision; NaN refused outside the
+/// nullable keys): `point.json`, and the refinement's `refined.json`.
+pub fn write_result_file(path: &Path, r: &PointResult) -> Result<()> {
     let bytes = rundir::json_bytes_finite(
-        &path,
+        path,
         r,
         &[
             "energy_gap",
@@ -1055,7 +1060,7 @@ pub fn write_point_file(dir: &Path, r: &PointResult) -> Result<()> {
             "min_volume_stop",
         ],
     )?;
-    rundir::write_atomic(&path, &bytes)
+    rundir::write_atomic(path, &bytes)
 }
 
 /// File name of a point's answer shape (not committed: `data/**/*.ply` is ignored).
@@ -1119,7 +1124,11 @@ pub fn run(
                 ))
             })
         })
-        .collect::<Result<_>>()?;
+        .collect::<Result<Vec<_>>>()?;
+    let results: Vec<PointResult> = best_results(plan, results.into_iter().map(Some).collect())
+        .into_iter()
+        .flatten()
+        .collect();
     let csv = write_outputs(
         scene_path,
         plan,
@@ -1396,6 +1405,13 @@ pub fn branch_seconds(results: &[PointResult]) -> std::collections::BTreeMap<Str
     m
 }
 
+/// The results a diagram's outputs show: the refined ones ([`crate::refine`]) if a refinement of
+/// exactly these search results is on disk, else the search results `search` (in plan order).
+fn best_results(plan: &PhasePlan, search: Vec<Option<PointResult>>) -> Vec<Option<PointResult>> {
+    let dirs: Vec<PathBuf> = plan.points.iter().map(|p| point_dir(plan, p)).collect();
+    crate::refine::refined_results(&plan.points, &dirs, &plan.out, &search).unwrap_or(search)
+}
+
 /// What [`collect_partial`] found.
 #[derive(Clone, Debug)]
 pub struct PartialReport {
@@ -1416,14 +1432,15 @@ pub struct PartialReport {
 /// finished one (the pipeline's targets are the `<scene>.csv` files). A stale partial collection
 /// is removed once the diagram is complete. Error if no point is done.
 pub fn collect_partial(scene_path: &Path, plan: &PhasePlan) -> Result<PartialReport> {
-    let mut results = Vec::new();
-    let mut missing = Vec::new();
-    for p in &plan.points {
-        match cached(plan, p) {
-            Some(r) => results.push(r),
-            None => missing.push(p.clone()),
-        }
-    }
+    let search: Vec<Option<PointResult>> = plan.points.iter().map(|p| cached(plan, p)).collect();
+    let missing: Vec<PointSpec> = plan
+        .points
+        .iter()
+        .zip(&search)
+        .filter(|(_, r)| r.is_none())
+        .map(|(p, _)| p.clone())
+        .collect();
+    let results: Vec<PointResult> = best_results(plan, search).into_iter().flatten().collect();
     if results.is_empty() {
         return Err(Error::Mismatch(format!(
             "{}: no finished point under {}",

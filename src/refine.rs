@@ -20,19 +20,29 @@
 //! minimum again does not flip the answer. Rounds are Jacobi sweeps, so the result does not
 //! depend on the order or the thread count: round 1 tries every neighbour pair, round k only the
 //! pairs whose source answer changed in round k - 1, until nothing changes or the round limit.
-//! A pair already tried from the same source answer (same `seed_energy`) is not tried again, so
-//! a second refinement of an unchanged diagram solves nothing.
+//!
+//! # A function of the search results
+//! The refinement never edits a point's `point.json` (the branch search's result) or its
+//! `answer.ply`: it starts from those every time and writes its outcome beside them, as
+//! `refined.json` (the point's result with its `neighbour-*` branches and, where one won, the new
+//! answer), then `refine.json` in the diagram's directory with a stamp of its inputs (every done
+//! point's stamp and answer energy, and the round cap). So the refined diagram depends only on
+//! the set of search results: a diagram solved in pieces, refined in between, ends exactly where
+//! a one-shot run ends, and a refinement whose inputs are unchanged is not redone. Collecting a
+//! diagram ([`crate::phase::collect_partial`]) uses the refined results only when `refine.json`
+//! matches the current search results, else the search results themselves.
 //!
 //! # Limits
 //! Only points with an `answer.ply` (not committed; written by the sweep) and a converged
-//! answer seed their neighbours; points without one are reported. The stamp of a refined point
-//! is unchanged (the grid point is the same), its `seconds` include the refinement's solves.
+//! answer seed their neighbours; points without one are reported. A refined point keeps its
+//! stamp (the grid point is the same); its `seconds` include the refinement's solves.
 
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::phase::{
     self, Branch, PhaseContext, PhasePlan, PointResult, PointSpec, Sweep, ANSWER_FILE,
 };
 use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -75,8 +85,11 @@ pub fn neighbours(points: &[PointSpec]) -> Vec<Vec<usize>> {
 }
 
 /// What [`refine`] did.
-#[derive(Clone, Debug, Default, serde::Serialize)]
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
 pub struct RefineReport {
+    /// The refinement of exactly these search results was on disk already: nothing solved.
+    #[serde(default)]
+    pub cached: bool,
     /// Rounds that solved something.
     pub rounds: usize,
     /// Single solves started (one per point and neighbour tried).
@@ -110,9 +123,72 @@ pub fn refine(
         .iter()
         .map(|p| phase::point_dir(plan, p))
         .collect();
-    let report = refine_dirs(&plan.ctx, &plan.points, &dirs, rounds, progress)?;
+    let (report, _) = refine_dirs(&plan.ctx, &plan.points, &dirs, &plan.out, rounds, progress)?;
     let collected = phase::collect_partial(scene_path, plan)?;
     Ok((report, collected))
+}
+
+/// File of a point's refined result, beside its `point.json`.
+pub const REFINED_FILE: &str = "refined.json";
+/// File of a diagram's refinement stamp, in the diagram's directory.
+pub const STAMP_FILE: &str = "refine.json";
+
+/// `refine.json`: what the refined results were computed from.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+struct RefineStamp {
+    /// [`inputs_stamp`] of the search results.
+    inputs: String,
+    rounds: usize,
+    report: RefineReport,
+}
+
+/// Stamp of a refinement's inputs: every done point's name, stamp, answer energy (exact bits)
+/// and answer branch, in point order.
+fn inputs_stamp(points: &[PointSpec], results: &[Option<PointResult>]) -> String {
+    let keys: Vec<(String, &str, u64, &str)> = points
+        .iter()
+        .zip(results)
+        .filter_map(|(p, r)| {
+            let r = r.as_ref()?;
+            Some((
+                p.name(),
+                r.stamp.as_str(),
+                r.energy.to_bits(),
+                r.branch.as_str(),
+            ))
+        })
+        .collect();
+    crate::scene::stamp_of(&serde_json::to_string(&keys).unwrap_or_default())
+}
+
+/// The refined results of the points in `dirs` if `out/refine.json` was written for exactly the
+/// search results `search` (any round cap), else None. Points without a search result stay None.
+pub fn refined_results(
+    points: &[PointSpec],
+    dirs: &[PathBuf],
+    out: &Path,
+    search: &[Option<PointResult>],
+) -> Option<Vec<Option<PointResult>>> {
+    let st = read_stamp(out)?;
+    (st.inputs == inputs_stamp(points, search)).then_some(())?;
+    search
+        .iter()
+        .zip(dirs)
+        .map(|(r, d)| match r {
+            Some(r) => read_refined(d, &r.stamp).map(Some),
+            None => Some(None),
+        })
+        .collect()
+}
+
+fn read_stamp(out: &Path) -> Option<RefineStamp> {
+    serde_json::from_slice(&std::fs::read(out.join(STAMP_FILE)).ok()?).ok()
+}
+
+fn read_refined(dir: &Path, stamp: &str) -> Option<PointResult> {
+    let text = std::fs::read_to_string(dir.join(REFINED_FILE)).ok()?;
+    let r: PointResult = serde_json::from_str(&text).ok()?;
+    (r.stamp == stamp).then_some(r)
 }
 
 /// [`refine`] on points whose files live in `dirs` (one per point: `point.json` with the
@@ -122,17 +198,29 @@ pub fn refine_dirs(
     ctx: &PhaseContext,
     points: &[PointSpec],
     dirs: &[PathBuf],
+    out: &Path,
     rounds: usize,
     progress: impl Fn(&str, &str, &Branch) + Sync,
-) -> Result<RefineReport> {
+) -> Result<(RefineReport, Vec<Option<PointResult>>)> {
     let start = Instant::now();
-    let sweep = Sweep::new(ctx)?;
-    let tol = ctx.branch.energy_tol;
-    let mut results: Vec<Option<PointResult>> = points
+    let search: Vec<Option<PointResult>> = points
         .iter()
         .zip(dirs)
         .map(|(p, d)| phase::read_point_file(d, &phase::stamp(ctx, p)))
         .collect();
+    let inputs = inputs_stamp(points, &search);
+    if let Some(st) = read_stamp(out).filter(|st| st.inputs == inputs && st.rounds == rounds) {
+        if let Some(refined) = refined_results(points, dirs, out, &search) {
+            let report = RefineReport {
+                cached: true,
+                ..st.report
+            };
+            return Ok((report, refined));
+        }
+    }
+    let sweep = Sweep::new(ctx)?;
+    let tol = ctx.branch.energy_tol;
+    let mut results = search;
     let mut report = RefineReport::default();
     let mut answers: Vec<Option<Vec<f64>>> = Vec::with_capacity(points.len());
     for ((p, r), d) in points.iter().zip(&results).zip(dirs) {
@@ -204,7 +292,6 @@ pub fn refine_dirs(
             match adopt {
                 Some((k, x)) => {
                     sweep.set_answer(r, &model, k, &x)?;
-                    phase::write_shape_file(&sweep, &dirs[i], ANSWER_FILE, &x)?;
                     report
                         .improved
                         .push((p.name(), r.branch.clone(), old_energy, r.energy));
@@ -213,12 +300,27 @@ pub fn refine_dirs(
                 }
                 None => phase::recount(r, tol),
             }
-            phase::write_point_file(&dirs[i], r)?;
         }
         changed = next;
     }
     report.seconds = start.elapsed().as_secs_f64();
-    Ok(report)
+    // Every refined point first, the stamp last: a refinement killed half-way leaves no stamp,
+    // and a stale stamp no longer matches once a file changed.
+    let _ = std::fs::remove_file(out.join(STAMP_FILE));
+    for (r, d) in results.iter().zip(dirs) {
+        if let Some(r) = r {
+            phase::write_result_file(&d.join(REFINED_FILE), r)?;
+        }
+    }
+    std::fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
+    let st = RefineStamp {
+        inputs,
+        rounds,
+        report: report.clone(),
+    };
+    let path = out.join(STAMP_FILE);
+    crate::rundir::write_atomic(&path, &crate::rundir::json_bytes_finite(&path, &st, &[])?)?;
+    Ok((report, results))
 }
 
 /// Record one round's neighbour branches in `r` and pick the one that replaces the answer,
@@ -418,11 +520,25 @@ mod tests {
         assert_eq!(branch_name(&sub[1]), "neighbour-f0.1_g300");
     }
 
+    /// The rows of a diagram CSV without their wall times (which the refinement adds to).
+    fn rows_without_seconds(csv: &Path) -> Vec<serde_json::Value> {
+        phase::read_csv(csv)
+            .unwrap()
+            .iter()
+            .map(|r| {
+                let mut v = serde_json::to_value(r).unwrap();
+                v.as_object_mut().unwrap().remove("seconds");
+                v
+            })
+            .collect()
+    }
+
     /// The tiny 2 x 2 diagram of the sweep tests, run and refined: every neighbour pair is
-    /// tried once, the answers never rise, each answer file is the recorded answer, and a
-    /// second refinement solves nothing.
+    /// tried, the answers never rise, the search results on disk are untouched, an unchanged
+    /// diagram is not refined twice, and a diagram refined in pieces (one point missing, then
+    /// completed) ends exactly where the one-shot refinement ends.
     #[test]
-    fn a_tiny_diagram_refines_every_neighbour_pair_once() {
+    fn a_tiny_diagram_refines_the_same_whichever_way_it_was_solved() {
         let dir = std::env::temp_dir().join(format!("pollen-refine-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
         let scene =
@@ -430,6 +546,12 @@ mod tests {
         let sc = phase::PhaseScene::read(&scene).unwrap();
         let plan = sc.plan(&scene, false, &dir).unwrap();
         phase::run(&scene, &plan, |_, _, _, _| {}).unwrap();
+        let point_json = |p: &PointSpec| phase::point_dir(&plan, p).join("point.json");
+        let search_bytes: Vec<Vec<u8>> = plan
+            .points
+            .iter()
+            .map(|p| std::fs::read(point_json(p)).unwrap())
+            .collect();
         let before: Vec<PointResult> = plan
             .points
             .iter()
@@ -442,15 +564,21 @@ mod tests {
             calls.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
         })
         .unwrap();
-        assert!(rep.without_answer.is_empty(), "{rep:?}");
+        assert!(!rep.cached && rep.without_answer.is_empty(), "{rep:?}");
         // 2 x 2 grid: 8 directed neighbour pairs in round 1, then only the pairs whose source
         // answer changed.
         assert!(rep.solves >= 8, "{rep:?}");
         assert_eq!(calls.into_inner(), rep.solves, "every solve started");
         assert_eq!(collected.done, 4);
-        let sweep = Sweep::new(&plan.ctx).unwrap();
-        for (p, old) in plan.points.iter().zip(&before) {
-            let r = phase::cached(&plan, p).expect("a refined point keeps its stamp");
+        let nbrs = neighbours(&plan.points);
+        for (i, (p, old)) in plan.points.iter().zip(&before).enumerate() {
+            assert_eq!(
+                std::fs::read(point_json(p)).unwrap(),
+                search_bytes[i],
+                "untouched"
+            );
+            let dir_p = phase::point_dir(&plan, p);
+            let r = read_refined(&dir_p, &old.stamp).expect("refined.json");
             let mut tried: Vec<&str> = r
                 .branches
                 .iter()
@@ -458,14 +586,12 @@ mod tests {
                 .map(|b| b.name.as_str())
                 .collect();
             tried.sort();
-            let mut want: Vec<String> = neighbours(&plan.points)
-                [plan.points.iter().position(|q| q == p).unwrap()]
-            .iter()
-            .map(|&k| branch_name(&plan.points[k]))
-            .collect();
+            let mut want: Vec<String> = nbrs[i]
+                .iter()
+                .map(|&k| branch_name(&plan.points[k]))
+                .collect();
             want.sort();
-            // A neighbour whose answer became this point's is not retried, so at most once each.
-            assert_eq!(tried, want, "{}", p.name());
+            assert_eq!(tried, want, "{}: each neighbour once", p.name());
             assert!(
                 r.energy <= old.energy,
                 "{}: {} > {}",
@@ -474,10 +600,6 @@ mod tests {
                 old.energy
             );
             assert!(r.converged);
-            let x =
-                phase::read_shape_file(&sweep, &phase::point_dir(&plan, p), ANSWER_FILE).unwrap();
-            let e = sweep.model(p).unwrap().energy(&x).total();
-            assert!((e - r.energy).abs() <= 1e-9 * r.energy, "{}", p.name());
             for b in r
                 .branches
                 .iter()
@@ -486,11 +608,24 @@ mod tests {
                 assert!(b.seed_energy.is_some_and(f64::is_finite), "{b:?}");
             }
         }
+        let full = rows_without_seconds(&collected.csv);
         let rows = phase::read_csv(&collected.csv).unwrap();
         assert!(rows.iter().all(|r| r.e_neighbour.is_some()), "{rows:?}");
 
-        let (again, _) = refine(&scene, &plan, 3, |_, _, _| {}).unwrap();
-        assert_eq!(again.solves, 0, "{again:?}");
+        let (again, _) = refine(&scene, &plan, 3, |_, _, _| panic!("nothing to solve")).unwrap();
+        assert!(again.cached, "{again:?}");
+
+        // In pieces: drop the last point, refine the three, then solve it again and refine.
+        let last = plan.points.last().unwrap();
+        for f in ["point.json", ANSWER_FILE, REFINED_FILE] {
+            std::fs::remove_file(phase::point_dir(&plan, last).join(f)).unwrap();
+        }
+        let (part, collected) = refine(&scene, &plan, 3, |_, _, _| {}).unwrap();
+        assert!(!part.cached && collected.done == 3, "{part:?}");
+        phase::run(&scene, &plan, |_, _, _, _| {}).unwrap();
+        let (done, collected) = refine(&scene, &plan, 3, |_, _, _| {}).unwrap();
+        assert!(!done.cached, "new search results: refined again");
+        assert_eq!(rows_without_seconds(&collected.csv), full);
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

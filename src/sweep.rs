@@ -1010,30 +1010,19 @@ pub fn collect(dir: &Path) -> Result<CollectReport> {
     let sweep_seconds = if last >= first { last - first } else { 0.0 };
     let mut refined = None;
     if gaps.is_empty() && plan.refine_rounds > 0 {
-        // The neighbour continuation of a local run, on the results directories; then the
-        // refined point files are read back.
+        // The neighbour continuation of a local run, on the results directories (its stamp,
+        // refine.json, in the sweep directory).
         let specs: Vec<PointSpec> = plan.points.iter().map(PlannedPoint::spec).collect();
         let dirs: Vec<PathBuf> = plan.points.iter().map(|p| result_dir(dir, &p.id)).collect();
-        let rep = crate::refine::refine_dirs(
+        let (rep, refined_results) = crate::refine::refine_dirs(
             &plan.context,
             &specs,
             &dirs,
+            dir,
             plan.refine_rounds,
             |_, _, _| {},
         )?;
-        results = plan
-            .points
-            .iter()
-            .zip(&dirs)
-            .map(|(p, d)| {
-                phase::read_point_file(d, &p.id).ok_or_else(|| {
-                    Error::Mismatch(format!(
-                        "{}: point.json unreadable after refining",
-                        d.display()
-                    ))
-                })
-            })
-            .collect::<Result<_>>()?;
+        results = refined_results.into_iter().flatten().collect();
         point_seconds += rep.seconds;
         refined = Some(rep);
     }
