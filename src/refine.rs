@@ -24,9 +24,10 @@
 //! # A function of the search results
 //! The refinement never edits a point's `point.json` (the branch search's result) or its
 //! `answer.ply`: it starts from those every time and writes its outcome beside them, as
-//! `refined.json` (the point's result with its `neighbour-*` branches and, where one won, the new
-//! answer), then `refine.json` in the diagram's directory with a stamp of its inputs (every done
-//! point's stamp and answer energy, and the round cap). So the refined diagram depends only on
+//! `refined.json` for every point it changed (the point's result with its `neighbour-*`
+//! branches and, where one won, the new answer), then `refine.json` in the diagram's directory
+//! with a stamp of its inputs (every done point's stamp and answer energy), the round cap and
+//! the list of changed points. So the refined diagram depends only on
 //! the set of search results: a diagram solved in pieces, refined in between, ends exactly where
 //! a one-shot run ends, and a refinement whose inputs are unchanged is not redone. Collecting a
 //! diagram ([`crate::phase::collect_partial`]) uses the refined results only when `refine.json`
@@ -139,6 +140,9 @@ struct RefineStamp {
     /// [`inputs_stamp`] of the search results.
     inputs: String,
     rounds: usize,
+    /// Points the refinement changed, each with a `refined.json`; the others' refined result
+    /// is their search result.
+    refined: Vec<String>,
     report: RefineReport,
 }
 
@@ -171,12 +175,13 @@ pub fn refined_results(
 ) -> Option<Vec<Option<PointResult>>> {
     let st = read_stamp(out)?;
     (st.inputs == inputs_stamp(points, search)).then_some(())?;
-    search
+    points
         .iter()
+        .zip(search)
         .zip(dirs)
-        .map(|(r, d)| match r {
-            Some(r) => read_refined(d, &r.stamp).map(Some),
-            None => Some(None),
+        .map(|((p, r), d)| match r {
+            Some(r) if st.refined.contains(&p.name()) => read_refined(d, &r.stamp).map(Some),
+            r => Some(r.clone()),
         })
         .collect()
 }
@@ -220,7 +225,7 @@ pub fn refine_dirs(
     }
     let sweep = Sweep::new(ctx)?;
     let tol = ctx.branch.energy_tol;
-    let mut results = search;
+    let mut results = search.clone();
     let mut report = RefineReport::default();
     let mut answers: Vec<Option<Vec<f64>>> = Vec::with_capacity(points.len());
     for ((p, r), d) in points.iter().zip(&results).zip(dirs) {
@@ -306,16 +311,28 @@ pub fn refine_dirs(
     report.seconds = start.elapsed().as_secs_f64();
     // Every refined point first, the stamp last: a refinement killed half-way leaves no stamp,
     // and a stale stamp no longer matches once a file changed.
+    // Only points the refinement changed get a file (the others are their search result).
     let _ = std::fs::remove_file(out.join(STAMP_FILE));
-    for (r, d) in results.iter().zip(dirs) {
-        if let Some(r) = r {
-            phase::write_result_file(&d.join(REFINED_FILE), r)?;
+    let mut refined = Vec::new();
+    for (((p, r), s), d) in points.iter().zip(&results).zip(&search).zip(dirs) {
+        let path = d.join(REFINED_FILE);
+        match r {
+            Some(r) if Some(r) != s.as_ref() => {
+                phase::write_result_file(&path, r)?;
+                refined.push(p.name());
+            }
+            _ => {
+                if path.exists() {
+                    std::fs::remove_file(&path).map_err(|e| Error::io(&path, e))?;
+                }
+            }
         }
     }
     std::fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
     let st = RefineStamp {
         inputs,
         rounds,
+        refined,
         report: report.clone(),
     };
     let path = out.join(STAMP_FILE);
