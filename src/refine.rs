@@ -241,19 +241,17 @@ pub fn refine_dirs(
     let nbrs = neighbours(points);
     let mut changed = vec![true; points.len()];
     for _ in 0..rounds {
-        // The pairs to try: P done, Q with an admissible answer that changed last round, and
-        // not yet tried from this very answer.
+        // The pairs to try: P done, Q with an admissible answer that changed last round (every
+        // answer counts as changed in round 1; a change is a lower energy or a first converged
+        // answer, so no pair is ever tried twice from the same answer).
         let tasks: Vec<(usize, Vec<usize>)> = (0..points.len())
             .filter_map(|i| {
-                let r = results[i].as_ref()?;
+                results[i].as_ref()?;
                 let qs: Vec<usize> = nbrs[i]
                     .iter()
                     .copied()
                     .filter(|&j| changed[j] && answers[j].is_some())
-                    .filter(|&j| {
-                        let q = results[j].as_ref().expect("an answer has a result");
-                        q.converged && !tried_from(r, &branch_name(&points[j]), q.energy)
-                    })
+                    .filter(|&j| results[j].as_ref().is_some_and(|q| q.converged))
                     .collect();
                 (!qs.is_empty()).then_some((i, qs))
             })
@@ -385,15 +383,6 @@ fn record_round(r: &mut PointResult, tried: Vec<Tried>, tol: f64) -> Option<(usi
 fn replaces(current: (f64, bool), b: &Branch, tol: f64) -> bool {
     let (e, ok) = current;
     phase::admissible(b) && (!ok || e - b.energy > tol * e.abs().max(1e-12))
-}
-
-/// Whether `r` already has the branch `name` started from an answer of energy `source`.
-fn tried_from(r: &PointResult, name: &str, source: f64) -> bool {
-    r.branches.iter().any(|b| {
-        b.name == name
-            && b.seed_energy
-                .is_some_and(|e| (e - source).abs() <= 1e-12 * source.abs().max(1.0))
-    })
 }
 
 /// The point's answer shape if `answer.ply` exists and its energy is the one point.json
