@@ -439,8 +439,8 @@ pub struct Branch {
     pub steps: usize,
     pub seconds: f64,
     /// A `neighbour-<point>` branch ([`crate::refine`]): the energy E/rho_ex of the neighbour's
-    /// answer it started from (at the neighbour's material), so that a later refinement knows
-    /// whether that answer has changed since. Absent for the other branches.
+    /// answer it started from (at the neighbour's material): which of the neighbour's answers
+    /// (it may change over the rounds) seeded this branch. Absent for the other branches.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub seed_energy: Option<f64>,
 }
