@@ -91,6 +91,7 @@ impl Problem {
             &MeshInput::Sphere {
                 r2,
                 seed: study::MESH_SEED,
+                symmetry: None,
             },
             &self.apertures,
         )?;

@@ -803,7 +803,11 @@ mod tests {
                 gamma: 7000.0,
                 f: 0.01,
             },
-            mesh: MeshInput::Sphere { r2: 30.0, seed: 1 },
+            mesh: MeshInput::Sphere {
+                r2: 30.0,
+                seed: 1,
+                symmetry: None,
+            },
             pathway: PathwayOptions {
                 dv,
                 save,
@@ -1249,7 +1253,11 @@ mod tests {
 
         // A homogeneous shell analyses to finite numbers and the open regime at rest.
         let (rest, topo, _, _) = study::rest_mesh(
-            &MeshInput::Sphere { r2: 15.0, seed: 1 },
+            &MeshInput::Sphere {
+                r2: 15.0,
+                seed: 1,
+                symmetry: None,
+            },
             &ApertureSpec::None,
         )
         .unwrap();

@@ -51,6 +51,13 @@ pub const C3_SUFFIX: &str = "_c3";
 /// Suffix of the sibling run directory holding the C3 branch's seed pathway (f = 0.01).
 pub const SEED_SUFFIX: &str = "_seed";
 
+/// Suffix of the sibling run directory holding the C3-restricted branch: a pathway on a
+/// C3-symmetric mesh of the same size whose solves are restricted to C3-symmetric shapes
+/// (`mesh_symmetry = 3`, `symmetric = true`), the SI's dashed branch past the transition. Its
+/// mesh is not the forward run's, so it is reported beside the table's branches, never taken as
+/// the lowest one.
+pub const SYM_SUFFIX: &str = "_sym";
+
 /// The largest order p the three-mesh estimate looks for.
 pub const MAX_ORDER: f64 = 20.0;
 
@@ -73,6 +80,11 @@ const NULLABLE: &[&str] = &[
     "paper_energy_035",
     "seconds_seed",
     "seconds_c3",
+    "energy_035_sym",
+    "converged_035_sym",
+    "cn_035_sym",
+    "r2_mesh_sym",
+    "seconds_sym",
     "error_vs_limit",
     "rel_error",
 ];
@@ -114,6 +126,17 @@ pub struct MeshRow {
     /// C_n symmetry measure at 0.35 of either branch (R0 units, 0 = symmetric).
     pub cn_035_forward: Option<f64>,
     pub cn_035_c3: Option<f64>,
+    /// The C3-restricted branch at 0.35 ([`SYM_SUFFIX`]; empty: no such run): its energy,
+    /// whether the step converged, its C_n measure (rounding level: the restriction holds) and
+    /// the (R0/a)^2 of its own (symmetric) mesh. Not a candidate for `energy_035`.
+    #[serde(default)]
+    pub energy_035_sym: Option<f64>,
+    #[serde(default)]
+    pub converged_035_sym: Option<bool>,
+    #[serde(default)]
+    pub cn_035_sym: Option<f64>,
+    #[serde(default)]
+    pub r2_mesh_sym: Option<f64>,
     /// Where the forward pathway loses C3 symmetry (run.json `symmetry_breaking_dv`; empty:
     /// it stays symmetric).
     pub transition_dv: Option<f64>,
@@ -136,6 +159,9 @@ pub struct MeshRow {
     pub seconds_seed: Option<f64>,
     pub seconds_c3: Option<f64>,
     pub seconds_total: f64,
+    /// Wall time of the C3-restricted run (not in `seconds_total`).
+    #[serde(default)]
+    pub seconds_sym: Option<f64>,
     /// `energy_035` minus the least-squares continuum limit, and that over the limit.
     pub error_vs_limit: Option<f64>,
     pub rel_error: Option<f64>,
@@ -284,6 +310,7 @@ pub fn read_mesh(dir: &Path) -> Result<MeshRow> {
     };
     let seed = read_sibling(SEED_SUFFIX)?;
     let c3 = read_sibling(C3_SUFFIX)?;
+    let sym = read_sibling(SYM_SUFFIX)?;
     let stats: &MeshStats = &fwd.info.mesh_stats;
     let r2 = match &fwd.info.mesh {
         MeshSource::Sphere { r2, .. } => *r2,
@@ -328,6 +355,13 @@ pub fn read_mesh(dir: &Path) -> Result<MeshRow> {
             (None, None, None)
         }
     };
+    let (e_sym, conv_sym, cn_sym) = match sym
+        .as_ref()
+        .and_then(|s| row_at(s, CONVERGENCE_DV).map(|r| (s, r)))
+    {
+        Some((s, r)) => (Some(r.energy / rho(&s.info)), Some(r.converged), r.cn),
+        None => (None, None, None),
+    };
     // Lowest usable branch; forward on a tie.
     let best = candidates
         .iter()
@@ -367,6 +401,10 @@ pub fn read_mesh(dir: &Path) -> Result<MeshRow> {
         converged_035_c3: conv_c3,
         cn_035_forward: cn_fwd,
         cn_035_c3: cn_c3,
+        energy_035_sym: e_sym,
+        converged_035_sym: conv_sym,
+        cn_035_sym: cn_sym,
+        r2_mesh_sym: sym.as_ref().map(|s| s.info.mesh_stats.r2),
         transition_dv: fwd.info.symmetry_breaking_dv,
         c3_transition_dv,
         transition_dv_min: match &c3 {
@@ -384,6 +422,7 @@ pub fn read_mesh(dir: &Path) -> Result<MeshRow> {
         seconds_total: fwd.info.wall_seconds
             + seconds_seed.unwrap_or(0.0)
             + seconds_c3.unwrap_or(0.0),
+        seconds_sym: wall(&sym),
         error_vs_limit: None,
         rel_error: None,
         note: notes.join("; "),
@@ -679,12 +718,13 @@ pub fn markdown(rows: &[MeshRow], ex: &Extrapolation) -> String {
     let _ = writeln!(
         s,
         "| mesh | (R0/a)^2 built | faces | E/rho_ex at {dv} (branch) | paper | forward | C3-seeded branch | \
+         C3-restricted branch (own C3 mesh) | \
          C3 lost at: forward / C3-seeded / minimum | error vs limit | wall time forward / all runs |",
         dv = ex.dv
     );
     let _ = writeln!(
         s,
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"
     );
     for r in rows {
         let flag = |e: Option<f64>, c: Option<bool>| match (e, c) {
@@ -693,7 +733,7 @@ pub fn markdown(rows: &[MeshRow], ex: &Extrapolation) -> String {
         };
         let _ = writeln!(
             s,
-            "| {} | {:.1} | {} | {} | {} | {} | {} | {} / {} / {} | {} | {:.1} s / {:.1} s |",
+            "| {} | {:.1} | {} | {} | {} | {} | {} | {} | {} / {} / {} | {} | {:.1} s / {:.1} s |",
             r.run,
             r.r2_mesh,
             r.faces,
@@ -704,6 +744,14 @@ pub fn markdown(rows: &[MeshRow], ex: &Extrapolation) -> String {
             opt(r.paper_energy_035, 1),
             flag(r.energy_035_forward, r.converged_035_forward),
             flag(r.energy_035_c3, r.converged_035_c3),
+            match (r.energy_035_sym, r.r2_mesh_sym) {
+                (Some(e), Some(m)) => format!(
+                    "{} (mesh {m:.1}, {:.0} s)",
+                    flag(Some(e), r.converged_035_sym),
+                    r.seconds_sym.unwrap_or(0.0)
+                ),
+                _ => "-".into(),
+            },
             opt(r.transition_dv, 3),
             opt(r.c3_transition_dv, 3),
             opt(r.transition_dv_min, 3),

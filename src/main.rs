@@ -36,6 +36,9 @@ enum Cmd {
         r2: f64,
         #[arg(long, default_value_t = study::MESH_SEED)]
         seed: u64,
+        /// Make the sphere k-fold symmetric about z.
+        #[arg(long, default_value_t = 1)]
+        symmetry: u32,
         /// Write the mesh here (binary PLY).
         #[arg(long)]
         out: Option<PathBuf>,
@@ -372,6 +375,13 @@ struct FoldArgs {
     /// Seed of the sphere mesh.
     #[arg(long, default_value_t = study::MESH_SEED)]
     mesh_seed: u64,
+    /// Build the sphere k-fold symmetric about z (pollen::mesh::sphere::build_symmetric).
+    #[arg(long, conflicts_with = "mesh")]
+    mesh_symmetry: Option<u32>,
+    /// Restrict every solve to shapes with the mesh's k-fold symmetry (the symmetric branch,
+    /// followed even where it is unstable; newton only). Needs --mesh-symmetry.
+    #[arg(long, requires = "mesh_symmetry")]
+    symmetric: bool,
     /// Delta V/V0 values whose shapes are written.
     #[arg(long, value_delimiter = ',')]
     save: Vec<f64>,
@@ -517,11 +527,12 @@ fn run(cli: Cli) -> Result<()> {
         Cmd::Mesh {
             r2,
             seed,
+            symmetry,
             out,
             json,
         } => {
             let t = Instant::now();
-            let mesh = sphere::build(r2, 1.0, seed)?;
+            let mesh = sphere::build_symmetric(r2, 1.0, seed, symmetry)?;
             let topo = Topology::new(&mesh)?;
             let stats = mesh.stats(&topo);
             if let Some(p) = &out {
@@ -618,6 +629,7 @@ fn run(cli: Cli) -> Result<()> {
                     None => MeshInput::Sphere {
                         r2: a.r2,
                         seed: a.mesh_seed,
+                        symmetry: a.mesh_symmetry,
                     },
                 },
                 pathway: PathwayOptions {
@@ -643,6 +655,7 @@ fn run(cli: Cli) -> Result<()> {
                         ..Default::default()
                     }),
                     area_barrier: (!a.no_area_barrier).then_some(a.area_barrier),
+                    symmetry: a.symmetric.then_some(a.mesh_symmetry).flatten(),
                     ..Default::default()
                 },
                 seed_shape: a.seed_shape,
@@ -1327,6 +1340,7 @@ fn bench(r2: f64, repeats: usize) -> Result<()> {
         &MeshInput::Sphere {
             r2,
             seed: study::MESH_SEED,
+            symmetry: None,
         },
         &spec,
     )?;

@@ -91,6 +91,13 @@ pub struct PathwayOptions {
     /// existed reads as None (those runs had none). [`run`] refuses a model built otherwise.
     #[serde(default)]
     pub area_barrier: Option<f64>,
+    /// Restrict every solve to shapes with this k-fold rotational symmetry about z
+    /// ([`Model::with_symmetry`]; the Newton solver only), to follow a symmetric branch past
+    /// the point where it loses stability. None (default): free shapes. [`run`] refuses a
+    /// model built otherwise. Not written when None, so older run.json files and stamps are
+    /// unchanged.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub symmetry: Option<u32>,
 }
 
 /// The step-halving search for the minimum achievable volume (see the module docs).
@@ -194,6 +201,7 @@ impl Default for PathwayOptions {
             contact: Some(ContactOptions::default()),
             to_min_volume: None,
             area_barrier: Some(crate::model::barrier::DEFAULT_AREA_BARRIER),
+            symmetry: None,
         }
     }
 }
@@ -410,6 +418,22 @@ pub fn run(
              Model::with_area_barrier)",
             model.area_barrier, o.area_barrier
         )));
+    }
+    let model_symmetry = model.symmetry.as_ref().map(|r| r.order() as u32);
+    if model_symmetry != o.symmetry {
+        return Err(Error::Mismatch(format!(
+            "the model's symmetry restriction {model_symmetry:?} is not the pathway's {:?} \
+             (build the model with Model::with_symmetry)",
+            o.symmetry
+        )));
+    }
+    if o.symmetry.is_some() && o.solver != SolverKind::Newton {
+        return Err(Error::param(
+            "solver",
+            format!("{:?}", o.solver),
+            "a symmetry-restricted pathway needs the newton solver (the others do not \
+             project onto the symmetric shapes)",
+        ));
     }
     // A decreasing list is a backward sweep from `x0` (one volume is a forward "sweep").
     let first = if o.dv.len() > 1 && o.dv[1] < o.dv[0] {
@@ -764,8 +788,83 @@ mod tests {
             area: 1.0 / 3.0,
             psi: Psi(f64::INFINITY),
         };
-        let (rest, topo, _, _) = rest_mesh(&MeshInput::Sphere { r2, seed: 1 }, &spec).unwrap();
+        let (rest, topo, _, _) = rest_mesh(
+            &MeshInput::Sphere {
+                r2,
+                seed: 1,
+                symmetry: None,
+            },
+            &spec,
+        )
+        .unwrap();
         Model::new(&rest, &topo, crate::model::Material { gamma, f }).unwrap()
+    }
+
+    #[test]
+    fn a_symmetry_restricted_pathway_stays_on_the_symmetric_branch() {
+        // Tricolpate, f = 0.1, gamma = 7000 (the convergence study's grain) on a coarse C3 mesh.
+        // Free, the pathway leaves C3 symmetry (rounding noise grows along unstable modes);
+        // restricted, every step converges (kkt measured in the full space, so each answer is a
+        // stationary point of the full energy) and stays symmetric to rounding.
+        let spec = ApertureSpec::Colpi {
+            n: 3,
+            area: 1.0 / 3.0,
+            psi: Psi(f64::INFINITY),
+        };
+        let input = MeshInput::Sphere {
+            r2: 30.0,
+            seed: 1,
+            symmetry: Some(3),
+        };
+        let (rest, topo, _, _) = rest_mesh(&input, &spec).unwrap();
+        let material = crate::model::Material {
+            gamma: 7000.0,
+            f: 0.1,
+        };
+        let free = Model::new(&rest, &topo, material).unwrap();
+        let rot = crate::mesh::symmetry::Rotation::detect(&rest, 3).unwrap();
+        let restricted = free.clone().with_symmetry(Some(rot.clone())).unwrap();
+        let dv = parse_volumes("0:0.3:0.05").unwrap();
+        let o_free = PathwayOptions {
+            dv: dv.clone(),
+            ..Default::default()
+        };
+        let o_sym = PathwayOptions {
+            dv,
+            symmetry: Some(3),
+            ..Default::default()
+        };
+        // Options and model must agree, and only Newton projects.
+        assert!(run(&free, &free.x_rest, &o_sym, false, |_, _, _| {}).is_err());
+        assert!(run(&restricted, &free.x_rest, &o_free, false, |_, _, _| {}).is_err());
+        let lbfgs = PathwayOptions {
+            solver: SolverKind::LbfgsAugmented,
+            ..o_sym.clone()
+        };
+        let err = run(&restricted, &free.x_rest, &lbfgs, false, |_, _, _| {}).unwrap_err();
+        assert!(err.to_string().contains("newton"), "{err}");
+        let a = run(&free, &free.x_rest, &o_free, true, |_, _, _| {}).unwrap();
+        let b = run(&restricted, &free.x_rest, &o_sym, true, |_, _, _| {}).unwrap();
+        let worst = |p: &Pathway| {
+            p.all_shapes
+                .iter()
+                .map(|x| rot.asymmetry(x))
+                .fold(0.0, f64::max)
+        };
+        assert!(
+            worst(&a) > 1e-6,
+            "free pathway stayed symmetric: {}",
+            worst(&a)
+        );
+        assert!(
+            worst(&b) < 1e-12,
+            "restricted pathway left C3: {}",
+            worst(&b)
+        );
+        assert_eq!(b.steps.len(), 7);
+        for s in &b.steps {
+            assert!(s.report.converged, "{} {:?}", s.dv, s.report.stop);
+        }
     }
 
     /// (all crossings, crossings of faces more than one ring apart) of the shape `x`.
@@ -860,8 +959,15 @@ mod tests {
             area: 1.0 / 3.0,
             psi: Psi(f64::INFINITY),
         };
-        let (rest, topo, _, _) =
-            rest_mesh(&MeshInput::Sphere { r2: 100.0, seed: 1 }, &spec).unwrap();
+        let (rest, topo, _, _) = rest_mesh(
+            &MeshInput::Sphere {
+                r2: 100.0,
+                seed: 1,
+                symmetry: None,
+            },
+            &spec,
+        )
+        .unwrap();
         for f in [0.1, 1.0] {
             let model =
                 Model::new(&rest, &topo, crate::model::Material { gamma: 7000.0, f }).unwrap();

@@ -380,6 +380,7 @@ impl PhaseScene {
                 mesh: MeshInput::Sphere {
                     r2,
                     seed: self.mesh.seed,
+                    symmetry: None,
                 },
                 dv: round12(p.dv),
                 dv_step,

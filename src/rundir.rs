@@ -31,8 +31,13 @@ pub const GIT_REV: &str = env!("POLLEN_GIT_REV");
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(tag = "source", rename_all = "snake_case")]
 pub enum MeshSource {
-    /// Built by `mesh::sphere::build`.
-    Sphere { r2: f64, seed: u64 },
+    /// Built by `mesh::sphere::build` (or `build_symmetric` with a k-fold `symmetry`).
+    Sphere {
+        r2: f64,
+        seed: u64,
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        symmetry: Option<u32>,
+    },
     /// Read from a file.
     File { path: PathBuf },
 }

@@ -139,6 +139,12 @@ pub struct RunSpec {
     /// Area-barrier threshold s_hat ([`crate::model::barrier`]; default
     /// [`crate::model::barrier::DEFAULT_AREA_BARRIER`], 0 switches the barrier off).
     pub area_barrier: Option<f64>,
+    /// Build this run's sphere k-fold symmetric about z ([`crate::mesh::sphere::build_symmetric`]).
+    pub mesh_symmetry: Option<u32>,
+    /// Restrict every solve to shapes with the mesh's symmetry ([`crate::model::Model::with_symmetry`]):
+    /// the symmetric branch, followed even where it is unstable. Needs `mesh_symmetry` and the
+    /// newton solver.
+    pub symmetric: Option<bool>,
 }
 
 /// An (f, gamma) grid: one run per pair, named `f<f>_g<gamma>`.
@@ -333,12 +339,26 @@ impl Scene {
                      shell passes through itself instead of stopping)"
                 )));
             }
+            let mesh_symmetry = r.mesh_symmetry.or(d.mesh_symmetry);
+            let symmetric = r.symmetric.or(d.symmetric).unwrap_or(false);
+            if symmetric && mesh_symmetry.is_none() {
+                return Err(err(format!(
+                    "run '{name}': symmetric = true needs mesh_symmetry = k (the order of the \
+                     rotation to keep)"
+                )));
+            }
+            if symmetric && solver != SolverKind::Newton {
+                return Err(err(format!(
+                    "run '{name}': symmetric = true needs solver = \"newton\""
+                )));
+            }
             let spec = FoldSpec {
                 apertures,
                 material,
                 mesh: MeshInput::Sphere {
                     r2: run_r2,
                     seed: self.mesh.seed,
+                    symmetry: mesh_symmetry,
                 },
                 pathway: PathwayOptions {
                     dv,
@@ -355,6 +375,7 @@ impl Scene {
                         Some(t) => Some(t),
                         None => Some(crate::model::barrier::DEFAULT_AREA_BARRIER),
                     },
+                    symmetry: symmetric.then_some(mesh_symmetry).flatten(),
                     ..Default::default()
                 },
                 seed_shape,
@@ -566,5 +587,13 @@ area = 0.25
         );
         assert!(bad("name='x'\n[mesh]\nr2=20\n[[run]]\nname='a'\nf=0.1\ngamma=3\n[[run]]\nname='a'\nf=0.1\ngamma=3\n")
             .contains("two runs"));
+        assert!(
+            bad("name='x'\n[mesh]\nr2=20\n[[run]]\nf=0.1\ngamma=3\nsymmetric=true\n")
+                .contains("needs mesh_symmetry")
+        );
+        assert!(bad(
+            "name='x'\n[mesh]\nr2=20\n[[run]]\nf=0.1\ngamma=3\nmesh_symmetry=3\nsymmetric=true\nsolver='cg-penalty'\n"
+        )
+        .contains("needs solver"));
     }
 }

@@ -5,6 +5,7 @@
 use crate::analyze;
 use crate::aperture::{self, ApertureSpec, LabelReport};
 use crate::error::{Error, Result};
+use crate::mesh::symmetry::Rotation;
 use crate::mesh::{ply, sphere, Mesh, Topology};
 use crate::model::{Material, Model};
 use crate::pathway::{self, PathwayOptions, Step};
@@ -19,8 +20,14 @@ pub const MESH_SEED: u64 = 1;
 /// Where the rest mesh comes from.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub enum MeshInput {
-    /// A sphere with (R0/a)^2 = r2, radius 1, built with `seed`.
-    Sphere { r2: f64, seed: u64 },
+    /// A sphere with (R0/a)^2 = r2, radius 1, built with `seed`; with `symmetry = Some(k)`
+    /// made k-fold symmetric about z ([`sphere::build_symmetric`]).
+    Sphere {
+        r2: f64,
+        seed: u64,
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        symmetry: Option<u32>,
+    },
     /// A closed, consistently oriented sphere-like PLY file (labels are recomputed).
     File(PathBuf),
 }
@@ -31,11 +38,12 @@ pub fn rest_mesh(
     apertures: &ApertureSpec,
 ) -> Result<(Mesh, Topology, LabelReport, MeshSource)> {
     let (mut mesh, source) = match input {
-        MeshInput::Sphere { r2, seed } => (
-            sphere::build(*r2, 1.0, *seed)?,
+        MeshInput::Sphere { r2, seed, symmetry } => (
+            sphere::build_symmetric(*r2, 1.0, *seed, symmetry.unwrap_or(1))?,
             MeshSource::Sphere {
                 r2: *r2,
                 seed: *seed,
+                symmetry: *symmetry,
             },
         ),
         MeshInput::File(p) => (ply::read(p)?, MeshSource::File { path: p.clone() }),
@@ -83,8 +91,13 @@ pub fn fold(
     spec.material.validate()?;
     pathway::check_volumes(&spec.pathway.dv)?;
     let (rest, topo, labels, source) = rest_mesh(&spec.mesh, &spec.apertures)?;
-    let model =
-        Model::new(&rest, &topo, spec.material)?.with_area_barrier(spec.pathway.area_barrier)?;
+    let symmetry = match spec.pathway.symmetry {
+        Some(k) => Some(Rotation::detect(&rest, k as usize)?),
+        None => None,
+    };
+    let model = Model::new(&rest, &topo, spec.material)?
+        .with_area_barrier(spec.pathway.area_barrier)?
+        .with_symmetry(symmetry)?;
     let x0 = match &spec.seed_shape {
         Some(p) => {
             let s = ply::read(p)?;

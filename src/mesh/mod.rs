@@ -6,6 +6,7 @@
 
 pub mod ply;
 pub mod sphere;
+pub mod symmetry;
 
 use crate::error::{Error, Result};
 use serde::{Deserialize, Serialize};

@@ -124,6 +124,8 @@ const SPRING_ITERS: usize = 40;
 /// Rounds of point-defect repair, and the short-range repulsion steps after each.
 const FIX_ROUNDS: usize = 3;
 const FIX_ITERS: usize = 200;
+/// Largest rotational symmetry order of [`build_symmetric`].
+pub const MAX_SYMMETRY: u32 = 12;
 
 /// The vertex count for a requested (R0/a)^2 = `r2` (dimensionless): the paper's face count
 /// of a near-equilateral mesh, N_f = 16 pi r2 / sqrt(3), and V = N_f / 2 + 2 (Euler).
@@ -149,6 +151,30 @@ pub fn vertex_count_for(r2: f64) -> usize {
 /// `r0` is not finite and positive. [`Error::Numerical`] if the triangulation check fails,
 /// which should never happen.
 pub fn build(r2: f64, r0: f64, seed: u64) -> Result<Mesh> {
+    build_symmetric(r2, r0, seed, 1)
+}
+
+/// [`build`] with a k-fold rotational symmetry about the z axis: the relaxed point set is made
+/// of orbits of k points (a point and its rotations by multiples of 2 pi / k), kept exact
+/// after every relaxation step, and the point-defect repair splits or removes whole orbits.
+/// The Delaunay triangulation of a symmetric point set in general position is symmetric; this is
+/// checked, and [`super::symmetry::Rotation::detect`] finds the vertex map of the output. The
+/// apertures of [`crate::aperture`] (n colpi or pores spaced by 2 pi / n in azimuth) have the
+/// same symmetry when k divides n, so the labelled rest shape is then C_k symmetric too.
+/// `k = 1` is [`build`] exactly (same bytes). Near the axis an orbit is a small k-gon; no vertex
+/// lies on the axis.
+///
+/// Errors: as [`build`], and [`Error::Parameter`] if k is 0 or above [`MAX_SYMMETRY`];
+/// [`Error::Numerical`] if the triangulation came out not symmetric (a near-degenerate quad
+/// decided differently in two images; another seed avoids it).
+pub fn build_symmetric(r2: f64, r0: f64, seed: u64, k: u32) -> Result<Mesh> {
+    if k == 0 || k > MAX_SYMMETRY {
+        return Err(Error::param(
+            "symmetry",
+            k as f64,
+            format!("the rotational symmetry order must be an integer in 1..={MAX_SYMMETRY}"),
+        ));
+    }
     if !r2.is_finite() || r2 < MIN_R2 {
         return Err(Error::param(
             "r2",
@@ -171,46 +197,173 @@ pub fn build(r2: f64, r0: f64, seed: u64) -> Result<Mesh> {
         ));
     }
     let n0 = vertex_count_for(r2);
-    let (mut pts, mut tri) = relaxed_sphere(n0, seed)?;
+    let (mut pts, mut tri) = relaxed_sphere(n0, seed, k as usize)?;
     let measured = unit_r2(&pts, &tri);
     if (measured / r2 - 1.0).abs() > R2_TOLERANCE {
         let n1 = (((n0 - 2) as f64 * r2 / measured).round() as usize).max(4) + 2;
         if n1 != n0 {
-            (pts, tri) = relaxed_sphere(n1, seed)?;
+            (pts, tri) = relaxed_sphere(n1, seed, k as usize)?;
         }
     }
     Ok(assemble(&pts, &tri, r0))
 }
 
-/// The relaxed points on the unit sphere and their Delaunay triangulation.
-fn relaxed_sphere(n: usize, seed: u64) -> Result<(Vec<[f64; 3]>, Triangulation)> {
+/// The relaxed points on the unit sphere and their Delaunay triangulation. With `k > 1` the
+/// points are orbits of the k-fold rotation about z (index o k + j is the rep of orbit o turned
+/// by j 2 pi / k), kept symmetric throughout.
+fn relaxed_sphere(n: usize, seed: u64, k: usize) -> Result<(Vec<[f64; 3]>, Triangulation)> {
     let mut rng = Rng::new(seed);
     let start = fibonacci_start(n, JITTER, &mut rng);
-    // Memory order along a space-filling curve: neighbours in space are neighbours in memory.
-    let mut keyed: Vec<(u64, u32)> = (0..n).map(|i| (morton(start[i]), i as u32)).collect();
-    keyed.sort_unstable();
-    let mut pts: Vec<[f64; 3]> = keyed.iter().map(|&(_, i)| start[i as usize]).collect();
-    let d0 = lattice_spacing(n);
-    repulse(&mut pts, LONG_RC * d0, LONG_ITERS);
-    repulse(&mut pts, SHORT_RC * d0, SHORT_ITERS);
-    let mut tri = springs(&mut pts)?;
+    let mut pts: Vec<[f64; 3]> = if k == 1 {
+        // Memory order along a space-filling curve: neighbours in space are neighbours in memory.
+        let mut keyed: Vec<(u64, u32)> = (0..n).map(|i| (morton(start[i]), i as u32)).collect();
+        keyed.sort_unstable();
+        keyed.iter().map(|&(_, i)| start[i as usize]).collect()
+    } else {
+        // One wedge of azimuths [0, 2 pi / k) of the start, and its rotations.
+        let wedge = 2.0 * PI / k as f64;
+        let reps: Vec<[f64; 3]> = start
+            .into_iter()
+            .filter(|p| p[1].atan2(p[0]).rem_euclid(2.0 * PI) < wedge)
+            .collect();
+        orbits(&reps, k)
+    };
+    let d0 = lattice_spacing(pts.len());
+    repulse(&mut pts, LONG_RC * d0, LONG_ITERS, k);
+    repulse(&mut pts, SHORT_RC * d0, SHORT_ITERS, k);
+    let mut tri = springs(&mut pts, k)?;
     for _ in 0..FIX_ROUNDS {
-        if !fix_point_defects(&mut pts, &tri) {
+        let changed = if k == 1 {
+            fix_point_defects(&mut pts, &tri)
+        } else {
+            check_symmetric(&tri, k)?;
+            fix_point_defect_orbits(&mut pts, &tri, k)
+        };
+        if !changed {
             break;
         }
         let rc = SHORT_RC * lattice_spacing(pts.len());
-        repulse(&mut pts, rc, FIX_ITERS);
-        tri = springs(&mut pts)?;
+        repulse(&mut pts, rc, FIX_ITERS, k);
+        tri = springs(&mut pts, k)?;
     }
     tri.validate(&snap_all(&pts))?;
+    if k > 1 {
+        check_symmetric(&tri, k)?;
+    }
     Ok((pts, tri))
 }
 
+/// cos and sin of j 2 pi / k for j = 0..k (exactly 1 and 0 for j = 0).
+fn turns(k: usize) -> Vec<(f64, f64)> {
+    (0..k)
+        .map(|j| {
+            if j == 0 {
+                (1.0, 0.0)
+            } else {
+                let t = 2.0 * PI * j as f64 / k as f64;
+                (t.cos(), t.sin())
+            }
+        })
+        .collect()
+}
+
+/// Rotate `p` about z by the angle whose (cos, sin) is `cs`.
+fn turn(p: [f64; 3], (c, s): (f64, f64)) -> [f64; 3] {
+    [c * p[0] - s * p[1], s * p[0] + c * p[1], p[2]]
+}
+
+/// The orbits of `reps` under the k-fold rotation, in the layout of [`relaxed_sphere`].
+fn orbits(reps: &[[f64; 3]], k: usize) -> Vec<[f64; 3]> {
+    let t = turns(k);
+    reps.iter()
+        .flat_map(|&p| t.iter().map(move |&cs| turn(p, cs)))
+        .collect()
+}
+
+/// Make the orbits exact again: each orbit's rep becomes the normalized mean of its k points
+/// turned back, and the others its rotations. A no-op for k = 1.
+fn symmetrize(pts: &mut [[f64; 3]], k: usize) {
+    if k == 1 {
+        return;
+    }
+    let t = turns(k);
+    for orbit in pts.chunks_mut(k) {
+        let mut a = [0.0; 3];
+        for (p, &(c, s)) in orbit.iter().zip(&t) {
+            a = add(a, turn(*p, (c, -s)));
+        }
+        let a = normalize(a);
+        for (p, &cs) in orbit.iter_mut().zip(&t) {
+            *p = turn(a, cs);
+        }
+    }
+}
+
+/// Check that the triangulation of orbit-ordered points is invariant under the rotation
+/// (vertex o k + j -> o k + (j + 1) mod k).
+fn check_symmetric(tri: &Triangulation, k: usize) -> Result<()> {
+    let canon = |f: [u32; 3]| {
+        let m = (0..3).min_by_key(|&i| f[i]).unwrap_or(0);
+        [f[m], f[(m + 1) % 3], f[(m + 2) % 3]]
+    };
+    let mut all: Vec<[u32; 3]> = tri.tri.iter().map(|&f| canon(f)).collect();
+    all.sort_unstable();
+    let k = k as u32;
+    let image = |v: u32| v / k * k + (v % k + 1) % k;
+    for f in &all {
+        let g = canon(f.map(image));
+        if all.binary_search(&g).is_err() {
+            return Err(Error::Numerical(format!(
+                "symmetric sphere: the triangulation is not {k}-fold symmetric (triangle \
+                 {f:?} has no rotated image; a near-degenerate quad was decided differently in \
+                 two copies: try another mesh seed)"
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// [`fix_point_defects`] on whole orbits of a symmetric triangulation: an orbit whose rep has
+/// 8 or more neighbours is split into two orbits, one with 4 or fewer is removed.
+fn fix_point_defect_orbits(pts: &mut Vec<[f64; 3]>, tri: &Triangulation, k: usize) -> bool {
+    let n = pts.len();
+    let mut degree = vec![0usize; n];
+    let mut far = vec![(0.0f64, 0u32); n];
+    for [a, b] in tri.edges() {
+        let l = norm(sub(pts[a as usize], pts[b as usize]));
+        for (v, w) in [(a, b), (b, a)] {
+            degree[v as usize] += 1;
+            if l > far[v as usize].0 {
+                far[v as usize] = (l, w);
+            }
+        }
+    }
+    let mut reps = Vec::with_capacity(n / k + 8);
+    let mut changed = false;
+    for v in (0..n).step_by(k) {
+        if degree[v] >= 8 {
+            let (l, w) = far[v];
+            let d = sub(pts[w as usize], pts[v]);
+            let e = scale(normalize(sub(d, scale(pts[v], dot(d, pts[v])))), 0.25 * l);
+            reps.push(normalize(sub(pts[v], e)));
+            reps.push(normalize(add(pts[v], e)));
+            changed = true;
+        } else if degree[v] <= 4 {
+            changed = true;
+        } else {
+            reps.push(pts[v]);
+        }
+    }
+    *pts = orbits(&reps, k);
+    changed
+}
+
 /// Delaunay triangulation, then equalizing spring steps re-flipped to Delaunay after each.
-fn springs(pts: &mut [[f64; 3]]) -> Result<Triangulation> {
+fn springs(pts: &mut [[f64; 3]], k: usize) -> Result<Triangulation> {
     let mut tri = Triangulation::delaunay(pts)?;
     for _ in 0..SPRING_ITERS {
         spring_step(pts, &tri);
+        symmetrize(pts, k);
         tri.update(pts)?;
     }
     Ok(tri)
@@ -394,7 +547,7 @@ impl Grid {
 /// The points stay on the unit sphere. Pairs come from a Verlet list with a skin of rc / 4,
 /// rebuilt on a grid whenever some point has moved by more than half the skin since the last
 /// build.
-fn repulse(pts: &mut [[f64; 3]], rc: f64, iters: usize) {
+fn repulse(pts: &mut [[f64; 3]], rc: f64, iters: usize, k: usize) {
     let eta = 0.15;
     let skin = 0.25 * rc;
     let reach = rc + skin;
@@ -435,6 +588,7 @@ fn repulse(pts: &mut [[f64; 3]], rc: f64, iters: usize) {
         for (p, f) in pts.iter_mut().zip(&force) {
             *p = normalize(add(*p, scale(*f, eta * rc)));
         }
+        symmetrize(pts, k);
     }
 }
 

@@ -23,6 +23,7 @@ pub use energy::{EnergyParts, Workspace, GRADIENT_CHUNKS};
 pub use hessian::{HessianKind, SparseSym};
 
 use crate::error::{Error, Result};
+use crate::mesh::symmetry::Rotation;
 use crate::mesh::{self, Mesh, Region, Topology};
 use serde::{Deserialize, Serialize};
 
@@ -99,6 +100,9 @@ pub struct Model {
     /// Rest positions, flat (x, y, z per vertex): the reference the contact term's edge length
     /// a and its rest-clearance check are taken from ([`crate::contact::Contact::from_model`]).
     pub x_rest: Vec<f64>,
+    /// The k-fold rotation about z every Newton solve is restricted to ([`Model::with_symmetry`]);
+    /// None (the default): shapes are free.
+    pub symmetry: Option<Rotation>,
 }
 
 impl Model {
@@ -195,6 +199,7 @@ impl Model {
             kappa_face,
             area_barrier: Some(barrier::DEFAULT_AREA_BARRIER),
             x_rest: x.to_vec(),
+            symmetry: None,
         };
         model.v0 = model.volume(x);
         if !(model.v0 > 0.0) {
@@ -218,6 +223,37 @@ impl Model {
             }
         }
         self.area_barrier = s_hat;
+        Ok(self)
+    }
+
+    /// Restrict the Newton solver to shapes with the rotational symmetry `sym` (found on the
+    /// labelled rest mesh by [`Rotation::detect`]): every search direction and iterate is
+    /// projected onto the symmetric shapes ([`crate::mesh::symmetry`]), so a solve follows the
+    /// symmetric branch even where it is unstable to asymmetric perturbations. Its answer is a
+    /// stationary point of the full energy (the gradient of a symmetric energy at a symmetric
+    /// shape is symmetric), but past a symmetry-breaking bifurcation a saddle, not a minimum.
+    /// None: free shapes.
+    ///
+    /// Errors: [`Error::Mismatch`] if the map is for another vertex count, or the rest shape
+    /// is not symmetric under it.
+    pub fn with_symmetry(mut self, sym: Option<Rotation>) -> Result<Model> {
+        if let Some(r) = &sym {
+            if r.n_vertices() != self.n_vertices {
+                return Err(Error::Mismatch(format!(
+                    "the symmetry map has {} vertices, the model {}",
+                    r.n_vertices(),
+                    self.n_vertices
+                )));
+            }
+            let off = r.asymmetry(&self.x_rest);
+            if off > 1e-9 * self.r0 {
+                return Err(Error::Mismatch(format!(
+                    "the rest shape is not {}-fold symmetric (off by {off:.2e} R0)",
+                    r.order()
+                )));
+            }
+        }
+        self.symmetry = sym;
         Ok(self)
     }
 

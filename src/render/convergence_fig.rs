@@ -9,7 +9,9 @@
 //! The C3 branch of a run directory `D` is looked for in its sibling `D_c3` (a pathway seeded
 //! with the symmetric f = 0.01 shape, see the SI's "Convergence" section). A missing branch is
 //! not an error: the panel says so and the summary records it, so the figure can be drawn
-//! before the seeded runs exist.
+//! before the seeded runs exist. The C3-restricted branch (solves kept C3-symmetric on a C3
+//! mesh of the same size, [`crate::model::Model::with_symmetry`]) is looked for in `D_sym` and
+//! drawn dotted: it is the SI's dashed branch continued past the transition.
 
 use super::figure::{write_figure, Draw, FigureOutput};
 use super::font::ensure_font;
@@ -36,10 +38,13 @@ pub const SECTION_DV: f64 = 0.35;
 
 /// The paper's energies at 0.35 and the suffix of a run's C3-branch sibling (one definition,
 /// in the convergence table's module).
-pub use crate::convergence::{C3_SUFFIX, PAPER_ENERGY_035};
+pub use crate::convergence::{C3_SUFFIX, PAPER_ENERGY_035, SYM_SUFFIX};
 
 /// Colour of the C3-symmetric branch (the paper's dashed grey).
 const C3_COLOR: RGBColor = RGBColor(140, 140, 140);
+
+/// Colour of the C3-restricted branch.
+const SYM_COLOR: RGBColor = RGBColor(0x00, 0x72, 0xB2);
 
 /// Colour of the minimum-energy pathways.
 const PATH_COLOR: RGBColor = RGBColor(0xD5, 0x5E, 0x00);
@@ -69,6 +74,9 @@ pub struct ConvergenceMesh {
     /// Where C3 symmetry breaks on the forward sweep (run.json; `None`: it does not).
     pub symmetry_breaking_dv: Option<f64>,
     pub c3: C3Branch,
+    /// The C3-restricted branch (sibling `_sym`; absent from the JSON when there is none).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sym: Option<C3Branch>,
     /// The section drawn: its saved shape's volume, band vertices (aperture, exine).
     pub section_dv: Option<f64>,
     pub band_aperture: Option<usize>,
@@ -88,6 +96,7 @@ pub struct ConvergenceColumn {
     pub run: RunData,
     pub rows: Vec<Row>,
     pub c3_rows: Option<Vec<Row>>,
+    pub sym_rows: Option<Vec<Row>>,
     pub section: Option<ShapeData>,
 }
 
@@ -132,11 +141,21 @@ impl ConvergenceFig {
             };
             let rows: Vec<Row> = run.pathway().into_iter().cloned().collect();
             let c3_path = c3_dir(dir);
-            let c3 = if c3_path.join("run.json").is_file() {
-                let c = RunData::read(&c3_path)?;
-                Some(c.pathway().into_iter().cloned().collect::<Vec<Row>>())
-            } else {
-                None
+            let sibling_rows = |path: &Path| -> Result<Option<Vec<Row>>> {
+                if path.join("run.json").is_file() {
+                    let c = RunData::read(path)?;
+                    Ok(Some(c.pathway().into_iter().cloned().collect()))
+                } else {
+                    Ok(None)
+                }
+            };
+            let c3 = sibling_rows(&c3_path)?;
+            let sym_path = crate::convergence::sibling(dir, SYM_SUFFIX);
+            let sym = sibling_rows(&sym_path)?;
+            let dir_name = |p: &Path| {
+                p.file_name()
+                    .map(|n| n.to_string_lossy().into_owned())
+                    .unwrap_or_default()
             };
             let saved = run.saved_shapes()?;
             let near = saved
@@ -171,14 +190,17 @@ impl ConvergenceFig {
                 paper_energy_035: paper,
                 symmetry_breaking_dv: run.info.symmetry_breaking_dv,
                 c3: C3Branch {
-                    run: c3_path
-                        .file_name()
-                        .map(|n| n.to_string_lossy().into_owned())
-                        .unwrap_or_default(),
+                    run: dir_name(&c3_path),
                     present: c3.is_some(),
                     energy_035: c3.as_ref().and_then(|r| energy_at(r, SECTION_DV, rho)),
                     steps: c3.as_ref().map_or(0, Vec::len),
                 },
+                sym: sym.as_ref().map(|r| C3Branch {
+                    run: dir_name(&sym_path),
+                    present: true,
+                    energy_035: energy_at(r, SECTION_DV, rho),
+                    steps: r.len(),
+                }),
                 section_dv: section.as_ref().map(|s| s.saved.dv),
                 band_aperture: section.as_ref().map(|s| s.descriptors.band.n_aperture),
                 band_exine: section.as_ref().map(|s| s.descriptors.band.n_exine),
@@ -187,6 +209,7 @@ impl ConvergenceFig {
                 run,
                 rows,
                 c3_rows: c3,
+                sym_rows: sym,
                 section,
             });
         }
@@ -226,6 +249,11 @@ impl ConvergenceFig {
                     }
                 } else {
                     p = p.note("no C3-symmetric branch computed");
+                }
+                if let Some(sym) = &c.sym_rows {
+                    for s in pathway_series("", &curve(sym), (SYM_COLOR, Dash::Dotted, 2), false) {
+                        p = p.series(s);
+                    }
                 }
                 for s in pathway_series("", &curve(&c.rows), (PATH_COLOR, Dash::Solid, 2), false) {
                     p = p.series(s);
@@ -274,6 +302,12 @@ impl ConvergenceFig {
                 "C3-seeded branch (from the f = 0.01 shape at 0.2)".into(),
             ),
         ];
+        if self.columns.iter().any(|c| c.sym_rows.is_some()) {
+            items.push(KeyItem::Line(
+                (SYM_COLOR, Dash::Dotted, 2),
+                "C3-restricted branch (solves kept C3-symmetric, own C3 mesh)".into(),
+            ));
+        }
         // No filled markers on these curves: only the unconverged steps are marked (hollow).
         items.extend(
             marker_key(PATH_COLOR, unconverged, steps)

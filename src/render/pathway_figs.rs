@@ -1210,9 +1210,15 @@ pub(crate) mod tests {
             area: 1.0 / 3.0,
             psi: Psi(f64::INFINITY),
         };
-        let (rest, topo, labels, source) =
-            study::rest_mesh(&MeshInput::Sphere { r2: 15.0, seed: 1 }, &apertures)
-                .expect("rest mesh");
+        let (rest, topo, labels, source) = study::rest_mesh(
+            &MeshInput::Sphere {
+                r2: 15.0,
+                seed: 1,
+                symmetry: None,
+            },
+            &apertures,
+        )
+        .expect("rest mesh");
         let model = Model::new(&rest, &topo, material).expect("model");
         std::fs::create_dir_all(dir.join("shapes")).expect("shapes dir");
         ply::write(
@@ -1280,7 +1286,9 @@ pub(crate) mod tests {
             eps_ex: model.eps_ex,
             rho_ex: 1.0,
             mesh: match source {
-                MeshSource::Sphere { r2, seed } => MeshSource::Sphere { r2, seed },
+                MeshSource::Sphere { r2, seed, symmetry } => {
+                    MeshSource::Sphere { r2, seed, symmetry }
+                }
                 other => other,
             },
             mesh_stats: rest.stats(&topo),
@@ -1471,7 +1479,11 @@ pub(crate) mod tests {
                 gamma: 7000.0,
                 f: 0.01,
             },
-            mesh: MeshInput::Sphere { r2: 15.0, seed: 1 },
+            mesh: MeshInput::Sphere {
+                r2: 15.0,
+                seed: 1,
+                symmetry: None,
+            },
             pathway: PathwayOptions {
                 dv: vec![0.0, 0.05, 0.1],
                 save: vec![0.0, 0.05, 0.1],

@@ -33,6 +33,14 @@
 //! those without contact. The term keeps its own Verlet list and rebuilds it when a vertex has
 //! moved farther than half the skin.
 //!
+//! # Symmetry
+//!
+//! For a model restricted to a rotational symmetry ([`Model::with_symmetry`]) the start shape,
+//! every accepted iterate and every preconditioned vector are projected onto the symmetric
+//! fields S. The Lagrangian's Hessian at a symmetric shape commutes with S, so CG with the
+//! preconditioner S M S runs inside the symmetric subspace: Newton steps, and negative curvature
+//! directions within the subspace, are followed there; asymmetric buckling modes are not seen.
+//!
 //! The factorization (about 0.8 s at paper resolution) is refreshed only when an inner solve
 //! needed more than `refactor_cg` iterations (about half the cost of a factorization in
 //! preconditioner solves) or the line search failed with a stale factor.
@@ -46,6 +54,10 @@ use crate::error::Result;
 use crate::model::{EnergyParts, HessianKind, Model, SparseSym, Workspace};
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
+
+/// Asymmetry (largest |x_sigma(v) - R x_v|, R0 units) above which a symmetry-restricted solve
+/// projects its iterate back onto the symmetric shapes (module docs, # Symmetry).
+const SYMMETRY_DRIFT: f64 = 1e-12;
 
 /// Tolerances and limits of the Newton solver.
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -354,14 +366,30 @@ impl<'m> Newton<'m> {
         }
     }
 
-    /// z = R P^-1 R v (in place).
+    /// z = S R P^-1 R v (in place), S the projection onto symmetric fields when the model is
+    /// restricted to a symmetry (identity otherwise).
     fn precondition(&self, v: &mut [f64]) {
         let t = Instant::now();
         Self::remove_rigid(&self.rigid, v);
         self.chol.solve_in_place(v);
         Self::remove_rigid(&self.rigid, v);
+        if let Some(sym) = &self.model.symmetry {
+            sym.project(v);
+        }
         self.t_solve
             .set(self.t_solve.get() + t.elapsed().as_secs_f64());
+    }
+
+    /// Project `x` onto the model's symmetric shapes if it is off them by more than
+    /// [`SYMMETRY_DRIFT`] R0. A shape symmetric to rounding is left alone: projecting it would
+    /// only trade one rounding error for another, and at the exact rest shape (gradient exactly
+    /// 0) it would create a residual that no step can remove.
+    fn symmetrize(model: &Model, x: &mut [f64]) {
+        if let Some(sym) = &model.symmetry {
+            if sym.asymmetry(x) > SYMMETRY_DRIFT * model.r0 {
+                sym.project(x);
+            }
+        }
     }
 
     /// hp = H v for the Lagrangian E - mu V at x, by central differences of the gradient.
@@ -431,6 +459,7 @@ impl<'m> Newton<'m> {
         let mut fails = 0usize;
         let mut history: Vec<f64> = Vec::new();
         let mut objective: Vec<f64> = Vec::new();
+        Self::symmetrize(model, x);
         let (stop, kkt, vol_err, mu, energy, e_contact) = loop {
             let e = model.energy_grad(x, &mut self.buf.g, &mut self.ws);
             let ec = Self::contact_grad(&mut self.contact, &mut self.t_contact, x, &mut self.buf.g);
@@ -609,6 +638,8 @@ impl<'m> Newton<'m> {
             }
             if accepted {
                 x.copy_from_slice(&self.buf.xt);
+                // Every step is symmetric already; this only removes rounding drift.
+                Self::symmetrize(model, x);
                 fails = 0;
             } else {
                 fails += 1;
