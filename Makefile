@@ -116,7 +116,7 @@ $(FIG)/s-aperture-shape.png: $(DATA)/aperture_shape/.done
 		--run $(DATA)/aperture_shape/psi1 --out $(FIG)/s-aperture-shape
 
 # SI mesh convergence: the gamma = 7000, f = 0.1 pathway on four meshes (a C3-symmetric branch is
-# drawn from a sibling run directory <run>_c3 when one exists).
+# drawn from a sibling run directory <run>_c3 and the C3-restricted one from <run>_sym when they exist).
 $(FIG)/s-convergence.png: $(DATA)/convergence/.done
 	@mkdir -p $(FIG)
 	$(BIN) figure-s-convergence --run $(DATA)/convergence/r422.3 --run $(DATA)/convergence/r532.3 \

@@ -47,6 +47,13 @@
 //!   leave no point group. The exception is the tiniest meshes: at r2 = 5 (72 vertices) the
 //!   relaxation finds the nearly icosahedral Thomson-like minimum (12 fives, 60 sixes), as any
 //!   good relaxation must. By r2 = 15 (218 vertices: 17 fives, 5 sevens) that is gone.
+//! * **Symmetry on request.** [`build_symmetric`] makes the same kind of mesh k-fold symmetric
+//!   about z (a wedge of the start and its rotations, kept exact through every step), for the
+//!   symmetry-restricted branch of the convergence study. Seed 1, k = 3, from `pollen mesh
+//!   --symmetry 3 --r2 R --json`: 6174 / 7749 / 8625 / 15225 vertices at 422.3 / 532.3 / 592.4
+//!   / 1044.6 (measured (R0/a)^2 423.8 / 531.8 / 592.0 / 1044.5: the count correction works on
+//!   whole orbits, so it can miss by up to 0.35 %), edges 0.78 - 1.23 a, only 5-, 6- and 7-fold
+//!   vertices (330 / 7977 / 318 at 592.4).
 //!
 //! # Conventions
 //!
@@ -124,8 +131,10 @@ const SPRING_ITERS: usize = 40;
 /// Rounds of point-defect repair, and the short-range repulsion steps after each.
 const FIX_ROUNDS: usize = 3;
 const FIX_ITERS: usize = 200;
-/// Largest rotational symmetry order of [`build_symmetric`].
-pub const MAX_SYMMETRY: u32 = 12;
+/// Largest rotational symmetry order of [`build_symmetric`]. From k = 4 on, the orbit nearest
+/// a pole is a regular k-gon, cocircular, so its Delaunay triangulation is degenerate and breaks
+/// the symmetry; it would need a vertex on the axis (k-fold coordinated), not implemented.
+pub const MAX_SYMMETRY: u32 = 3;
 
 /// The vertex count for a requested (R0/a)^2 = `r2` (dimensionless): the paper's face count
 /// of a near-equilateral mesh, N_f = 16 pi r2 / sqrt(3), and V = N_f / 2 + 2 (Euler).
@@ -162,7 +171,7 @@ pub fn build(r2: f64, r0: f64, seed: u64) -> Result<Mesh> {
 /// apertures of [`crate::aperture`] (n colpi or pores spaced by 2 pi / n in azimuth) have the
 /// same symmetry when k divides n, so the labelled rest shape is then C_k symmetric too.
 /// `k = 1` is [`build`] exactly (same bytes). Near the axis an orbit is a small k-gon; no vertex
-/// lies on the axis.
+/// lies on the axis (which is why k is at most [`MAX_SYMMETRY`] = 3).
 ///
 /// Errors: as [`build`], and [`Error::Parameter`] if k is 0 or above [`MAX_SYMMETRY`];
 /// [`Error::Numerical`] if the triangulation came out not symmetric (a near-degenerate quad
@@ -172,7 +181,10 @@ pub fn build_symmetric(r2: f64, r0: f64, seed: u64, k: u32) -> Result<Mesh> {
         return Err(Error::param(
             "symmetry",
             k as f64,
-            format!("the rotational symmetry order must be an integer in 1..={MAX_SYMMETRY}"),
+            format!(
+                "the rotational symmetry order must be an integer in 1..={MAX_SYMMETRY} (from 4 \
+                 on the polar orbit is degenerate: it needs a vertex on the axis, not implemented)"
+            ),
         ));
     }
     if !r2.is_finite() || r2 < MIN_R2 {
@@ -1120,6 +1132,31 @@ mod tests {
             assert!(s.edge_min > 0.6 && s.edge_max < 1.5, "{s:?}");
             assert!(m.vertex_region.is_empty() && m.face_region.is_empty());
         }
+    }
+
+    #[test]
+    fn symmetric_meshes_are_as_good_as_plain_ones() {
+        for (r2, seed, k) in [(15.0, 1, 3), (60.0, 2, 3), (100.0, 3, 2)] {
+            let m = build_symmetric(r2, 1.0, seed, k).expect("build");
+            check_sphere(&m, 1.0, r2);
+            let (topo, s) = stats(&m);
+            assert!((s.r2 / r2 - 1.0).abs() < 0.03, "r2 {} vs {r2}", s.r2);
+            assert!(s.edge_min > 0.6 && s.edge_max < 1.5, "{s:?}");
+            // Point defects repaired on whole orbits: no 4- or 8-fold vertices.
+            assert!(
+                (0..m.n_vertices()).all(|v| (5..=7).contains(&topo.degree(v))),
+                "{s:?}"
+            );
+            let rot = crate::mesh::symmetry::Rotation::detect(&m, k as usize).expect("symmetric");
+            assert!(rot.asymmetry(m.flat()) < 1e-12);
+        }
+        assert!(build_symmetric(30.0, 1.0, 1, 0).is_err());
+        assert!(build_symmetric(30.0, 1.0, 1, MAX_SYMMETRY + 1).is_err());
+        // k = 1 is the plain mesh, bit for bit.
+        let a = build(30.0, 1.0, 7).expect("build");
+        let b = build_symmetric(30.0, 1.0, 7, 1).expect("build");
+        assert_eq!(a.positions, b.positions);
+        assert_eq!(a.faces, b.faces);
     }
 
     #[test]
