@@ -84,6 +84,7 @@ const NULLABLE: &[&str] = &[
     "converged_035_sym",
     "cn_035_sym",
     "r2_mesh_sym",
+    "sym_crossing_dv",
     "seconds_sym",
     "error_vs_limit",
     "rel_error",
@@ -137,6 +138,10 @@ pub struct MeshRow {
     pub cn_035_sym: Option<f64>,
     #[serde(default)]
     pub r2_mesh_sym: Option<f64>,
+    /// Where the C3-restricted branch stops being the lowest branch for good ([`sym_crossing`];
+    /// empty: no such run, or no crossing).
+    #[serde(default)]
+    pub sym_crossing_dv: Option<f64>,
     /// Where the forward pathway loses C3 symmetry (run.json `symmetry_breaking_dv`; empty:
     /// it stays symmetric).
     pub transition_dv: Option<f64>,
@@ -231,6 +236,35 @@ fn unusable(row: &Row) -> Option<String> {
         Some(n) if n > 0 => Some(format!("self-intersecting ({n} face pairs)")),
         _ => None,
     }
+}
+
+/// Where the C3-restricted branch `sym` stops being the lowest for good: on its converged
+/// forward volumes, compared with the lowest converged energy of `others` at the same volume,
+/// the last volume where it is at or below that energy, and the zero of the linearly
+/// interpolated difference between there and the next volume. None if it is never at or below
+/// (at a volume > 0), or still is at its last volume. "For good" because the meshes differ (the
+/// restricted branch has its own symmetric mesh): at the first few volumes, where energies are
+/// small, two meshes' energies differ by a few per cent either way, which says nothing about
+/// the branches (at 592.4 they differ by -0.5 to +0.4 % up to 0.25, then by +4 % at 0.26).
+pub fn sym_crossing(sym: &[Row], others: &[&[Row]]) -> Option<f64> {
+    let mut pts: Vec<(f64, f64)> = sym
+        .iter()
+        .filter(|r| r.direction == Direction::Forward.name() && r.converged && r.dv > 0.0)
+        .filter_map(|r| {
+            let low = others
+                .iter()
+                .flat_map(|rows| rows.iter())
+                .filter(|o| o.converged && (o.dv - r.dv).abs() < 1e-9)
+                .map(|o| o.energy)
+                .reduce(f64::min)?;
+            Some((r.dv, r.energy - low))
+        })
+        .collect();
+    pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let last = pts.iter().rposition(|p| p.1 <= 0.0)?;
+    let (v0, d0) = pts[last];
+    let &(v1, d1) = pts.get(last + 1)?;
+    Some(v0 + (v1 - v0) * (-d0) / (d1 - d0))
 }
 
 /// The paper's energy for a requested mesh size.
@@ -405,6 +439,13 @@ pub fn read_mesh(dir: &Path) -> Result<MeshRow> {
         converged_035_sym: conv_sym,
         cn_035_sym: cn_sym,
         r2_mesh_sym: sym.as_ref().map(|s| s.info.mesh_stats.r2),
+        sym_crossing_dv: sym.as_ref().and_then(|s| {
+            let mut others: Vec<&[Row]> = vec![&fwd.rows];
+            if let Some(c) = &c3 {
+                others.push(&c.rows);
+            }
+            sym_crossing(&s.rows, &others)
+        }),
         transition_dv: fwd.info.symmetry_breaking_dv,
         c3_transition_dv,
         transition_dv_min: match &c3 {
@@ -746,9 +787,10 @@ pub fn markdown(rows: &[MeshRow], ex: &Extrapolation) -> String {
             flag(r.energy_035_c3, r.converged_035_c3),
             match (r.energy_035_sym, r.r2_mesh_sym) {
                 (Some(e), Some(m)) => format!(
-                    "{} (mesh {m:.1}, {:.0} s)",
+                    "{} (mesh {m:.1}, {:.0} s; lowest until {})",
                     flag(Some(e), r.converged_035_sym),
-                    r.seconds_sym.unwrap_or(0.0)
+                    r.seconds_sym.unwrap_or(0.0),
+                    opt(r.sym_crossing_dv, 3)
                 ),
                 _ => "-".into(),
             },
@@ -1046,6 +1088,46 @@ mod tests {
 
     /// The C3 sibling is read; a lower C3 branch is the answer; an unconverged step is marked
     /// and never the answer; a missing forward run is refused.
+    #[test]
+    fn the_restricted_branch_stops_being_lowest_where_it_rises_for_good() {
+        let row = |dv: f64, energy: f64, converged: bool| Row {
+            direction: "forward".into(),
+            dv,
+            energy,
+            converged,
+            ..Default::default()
+        };
+        // Above at 0.1 (mesh noise), below at 0.2 and 0.3, above from 0.4 on; the free run's
+        // unconverged step at 0.3 is not compared against, the other branch's is.
+        let sym = [
+            row(0.0, 0.0, true),
+            row(0.1, 1.1, true),
+            row(0.2, 1.9, true),
+            row(0.3, 2.8, true),
+            row(0.4, 4.3, true),
+            row(0.5, 5.5, true),
+        ];
+        let fwd = [
+            row(0.0, 0.0, true),
+            row(0.1, 1.0, true),
+            row(0.2, 2.0, true),
+            row(0.3, 2.0, false),
+            row(0.4, 4.2, true),
+            row(0.5, 5.0, true),
+        ];
+        let other = [row(0.3, 3.0, true), row(0.4, 4.1, true)];
+        let x = sym_crossing(&sym, &[&fwd, &other]).expect("crossing");
+        // Last at or below at 0.3 (2.8 - 3.0 = -0.2), above at 0.4 (4.3 - 4.1 = +0.2).
+        assert!((x - 0.35).abs() < 1e-12, "{x}");
+        // Still lowest at its last volume, or never lowest: no crossing.
+        assert_eq!(sym_crossing(&sym[..4], &[&fwd, &other]), None);
+        let high: Vec<Row> = sym
+            .iter()
+            .map(|r| row(r.dv, r.energy + 9.0, true))
+            .collect();
+        assert_eq!(sym_crossing(&high, &[&fwd, &other]), None);
+    }
+
     #[test]
     fn branches_unconverged_steps_and_missing_runs() {
         let tmp = temp("branches");
