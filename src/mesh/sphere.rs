@@ -105,6 +105,7 @@
 //! **Determinism.** There are no hash maps and no threads, so the same seed gives the same
 //! bytes on the same platform. Only `sin`, `cos` and `sqrt` come from the platform's libm.
 
+use super::symmetry::{turn, turns};
 use super::{add, dot, norm, scale, sub, Mesh};
 use crate::error::{Error, Result};
 use crate::rng::Rng;
@@ -265,25 +266,6 @@ fn relaxed_sphere(n: usize, seed: u64, k: usize) -> Result<(Vec<[f64; 3]>, Trian
     Ok((pts, tri))
 }
 
-/// cos and sin of j 2 pi / k for j = 0..k (exactly 1 and 0 for j = 0).
-fn turns(k: usize) -> Vec<(f64, f64)> {
-    (0..k)
-        .map(|j| {
-            if j == 0 {
-                (1.0, 0.0)
-            } else {
-                let t = 2.0 * PI * j as f64 / k as f64;
-                (t.cos(), t.sin())
-            }
-        })
-        .collect()
-}
-
-/// Rotate `p` about z by the angle whose (cos, sin) is `cs`.
-fn turn(p: [f64; 3], (c, s): (f64, f64)) -> [f64; 3] {
-    [c * p[0] - s * p[1], s * p[0] + c * p[1], p[2]]
-}
-
 /// The orbits of `reps` under the k-fold rotation, in the layout of [`relaxed_sphere`].
 fn orbits(reps: &[[f64; 3]], k: usize) -> Vec<[f64; 3]> {
     let t = turns(k);
@@ -339,26 +321,14 @@ fn check_symmetric(tri: &Triangulation, k: usize) -> Result<()> {
 /// 8 or more neighbours is split into two orbits, one with 4 or fewer is removed.
 fn fix_point_defect_orbits(pts: &mut Vec<[f64; 3]>, tri: &Triangulation, k: usize) -> bool {
     let n = pts.len();
-    let mut degree = vec![0usize; n];
-    let mut far = vec![(0.0f64, 0u32); n];
-    for [a, b] in tri.edges() {
-        let l = norm(sub(pts[a as usize], pts[b as usize]));
-        for (v, w) in [(a, b), (b, a)] {
-            degree[v as usize] += 1;
-            if l > far[v as usize].0 {
-                far[v as usize] = (l, w);
-            }
-        }
-    }
+    let (degree, far) = degrees(pts, tri);
     let mut reps = Vec::with_capacity(n / k + 8);
     let mut changed = false;
     for v in (0..n).step_by(k) {
         if degree[v] >= 8 {
-            let (l, w) = far[v];
-            let d = sub(pts[w as usize], pts[v]);
-            let e = scale(normalize(sub(d, scale(pts[v], dot(d, pts[v])))), 0.25 * l);
-            reps.push(normalize(sub(pts[v], e)));
-            reps.push(normalize(add(pts[v], e)));
+            let (p, q) = split(pts, v, far[v]);
+            reps.push(p);
+            reps.push(q);
             changed = true;
         } else if degree[v] <= 4 {
             changed = true;
@@ -387,26 +357,13 @@ fn springs(pts: &mut [[f64; 3]], k: usize) -> Result<Triangulation> {
 /// Returns whether anything changed (the vertex count may change by a few).
 fn fix_point_defects(pts: &mut Vec<[f64; 3]>, tri: &Triangulation) -> bool {
     let n = pts.len();
-    let mut degree = vec![0usize; n];
-    let mut far = vec![(0.0f64, 0u32); n];
-    for [a, b] in tri.edges() {
-        let l = norm(sub(pts[a as usize], pts[b as usize]));
-        for (v, w) in [(a, b), (b, a)] {
-            degree[v as usize] += 1;
-            if l > far[v as usize].0 {
-                far[v as usize] = (l, w);
-            }
-        }
-    }
+    let (degree, far) = degrees(pts, tri);
     let mut extra = Vec::new();
     for v in 0..n {
         if degree[v] >= 8 {
-            let (l, w) = far[v];
-            // A quarter of the longest edge each way, along its tangent direction.
-            let d = sub(pts[w as usize], pts[v]);
-            let e = scale(normalize(sub(d, scale(pts[v], dot(d, pts[v])))), 0.25 * l);
-            extra.push(normalize(add(pts[v], e)));
-            pts[v] = normalize(sub(pts[v], e));
+            let (p, q) = split(pts, v, far[v]);
+            pts[v] = p;
+            extra.push(q);
         }
     }
     let before = pts.len();
@@ -418,6 +375,31 @@ fn fix_point_defects(pts: &mut Vec<[f64; 3]>, tri: &Triangulation) -> bool {
     let changed = !extra.is_empty() || pts.len() != before;
     pts.extend(extra);
     changed
+}
+
+/// Coordination of every point, and its longest edge (length, other end).
+fn degrees(pts: &[[f64; 3]], tri: &Triangulation) -> (Vec<usize>, Vec<(f64, u32)>) {
+    let n = pts.len();
+    let mut degree = vec![0usize; n];
+    let mut far = vec![(0.0f64, 0u32); n];
+    for [a, b] in tri.edges() {
+        let l = norm(sub(pts[a as usize], pts[b as usize]));
+        for (v, w) in [(a, b), (b, a)] {
+            degree[v as usize] += 1;
+            if l > far[v as usize].0 {
+                far[v as usize] = (l, w);
+            }
+        }
+    }
+    (degree, far)
+}
+
+/// The two points a vacancy at `v` is split into: a quarter of its longest edge `(l, w)` each
+/// way along the edge's tangent direction (the first moved away from w, the second towards it).
+fn split(pts: &[[f64; 3]], v: usize, (l, w): (f64, u32)) -> ([f64; 3], [f64; 3]) {
+    let d = sub(pts[w as usize], pts[v]);
+    let e = scale(normalize(sub(d, scale(pts[v], dot(d, pts[v])))), 0.25 * l);
+    (normalize(sub(pts[v], e)), normalize(add(pts[v], e)))
 }
 
 /// (R0/a)^2 of a triangulation of points on the unit sphere.

@@ -48,16 +48,7 @@ impl Rotation {
             ));
         }
         let n = mesh.positions.len();
-        let turns: Vec<(f64, f64)> = (0..k)
-            .map(|j| {
-                if j == 0 {
-                    (1.0, 0.0)
-                } else {
-                    let t = 2.0 * PI * j as f64 / k as f64;
-                    (t.cos(), t.sin())
-                }
-            })
-            .collect();
+        let turns = turns(k);
         let tol = MATCH_TOL * mesh.mean_radius().max(f64::MIN_POSITIVE);
         let cs = turns.get(1).copied().unwrap_or((1.0, 0.0));
         // Vertices sorted by z: an image has the same z, so only a short run is searched.
@@ -185,8 +176,22 @@ impl Rotation {
     }
 }
 
+/// cos and sin of j 2 pi / k for j = 0..k (exactly 1 and 0 for j = 0).
+pub(crate) fn turns(k: usize) -> Vec<(f64, f64)> {
+    (0..k)
+        .map(|j| {
+            if j == 0 {
+                (1.0, 0.0)
+            } else {
+                let t = 2.0 * PI * j as f64 / k as f64;
+                (t.cos(), t.sin())
+            }
+        })
+        .collect()
+}
+
 /// Rotate `p` about z by the angle whose (cos, sin) is `cs`.
-fn turn(p: [f64; 3], (c, s): (f64, f64)) -> [f64; 3] {
+pub(crate) fn turn(p: [f64; 3], (c, s): (f64, f64)) -> [f64; 3] {
     [c * p[0] - s * p[1], s * p[0] + c * p[1], p[2]]
 }
 
