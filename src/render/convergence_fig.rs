@@ -415,6 +415,11 @@ pub fn convergence_figure(run_dirs: &[&Path], out_stem: &Path) -> Result<FigureO
             inputs.push(d.join("run.json"));
             inputs.push(d.join("pathway.csv"));
         }
+        if c.sym_rows.is_some() {
+            let d = crate::convergence::sibling(dir, SYM_SUFFIX);
+            inputs.push(d.join("run.json"));
+            inputs.push(d.join("pathway.csv"));
+        }
         if let Some(s) = &c.section {
             inputs.push(dir.join("rest.ply"));
             inputs.push(s.saved.path.clone());
