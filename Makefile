@@ -128,9 +128,15 @@ $(FIG)/s-convergence.png: $(DATA)/convergence/.done
 $(DATA)/convergence.csv: $(DATA)/convergence/.done
 	$(BIN) convergence-table --data $(DATA)/convergence --out $@ > /dev/null
 
-$(FIG)/s-mesh-error.png: $(DATA)/convergence.csv
+# The same forward pathways solved by L-BFGS (pipeline/convergence_lbfgs.toml): the figure's second
+# curve, measured against the Newton table's limit (the first table).
+$(DATA)/convergence_lbfgs.csv: $(DATA)/convergence_lbfgs/.done
+	$(BIN) convergence-table --data $(DATA)/convergence_lbfgs --out $@ > /dev/null
+
+$(FIG)/s-mesh-error.png: $(DATA)/convergence.csv $(DATA)/convergence_lbfgs.csv
 	@mkdir -p $(FIG)
-	$(BIN) figure-s-mesh-error --table $< --out $(FIG)/s-mesh-error
+	$(BIN) figure-s-mesh-error --table $(DATA)/convergence.csv \
+		--table $(DATA)/convergence_lbfgs.csv --out $(FIG)/s-mesh-error
 
 # Solver accuracy against run time (one step and a pathway, every solver over its tolerances).
 # The committed data/accuracy CSVs are drawn; they are computed only when absent (paper mode

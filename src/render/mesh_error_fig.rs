@@ -334,6 +334,10 @@ impl MeshErrorFig {
         }
         let (x0, x1) = log_range(&xs);
         let (y0, y1) = log_range(&ys);
+        // The notes sit in the lower left, one line per point: extend the axis downwards so
+        // the data keep the part of the panel above them (about 4.5 % of its height per line).
+        let room = (0.05 + 0.045 * p.notes.len() as f64).min(0.7);
+        let y0 = y1 - (y1 - y0) / (1.0 - room);
         p = p.x_range(x0, x1).y_range(y0, y1);
         if floored {
             p.y_label = format!("|E − E∞| / E∞ (floored at {FLOOR:.0e})");

@@ -347,6 +347,8 @@ fn the_base_scenes_are_valid() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("pipeline");
     assert_eq!(read_scene(1, &root.join("stability.toml")), None);
     assert_eq!(read_scene(0, &root.join("tricolpate.toml")), None);
+    assert_eq!(read_scene(0, &root.join("convergence.toml")), None);
+    assert_eq!(read_scene(0, &root.join("convergence_lbfgs.toml")), None);
     assert_eq!(read_scene(2, &root.join("phase_n3.toml")), None);
 }
 
