@@ -24,7 +24,8 @@ pub struct Provenance {
     pub figure: String,
     /// `git rev-parse HEAD` in the working directory, or "unknown".
     pub git_revision: String,
-    /// Whether the work tree had uncommitted changes (`None` if git was unavailable).
+    /// Whether the work tree had uncommitted changes outside `figures/` (`None` if git was
+    /// unavailable).
     pub git_dirty: Option<bool>,
     /// The crate version that drew the figure.
     pub pollen_version: String,
@@ -98,8 +99,18 @@ fn git_state() -> (String, Option<bool>) {
     };
     match run(&["rev-parse", "HEAD"]) {
         Some(rev) if !rev.is_empty() => {
-            let dirty =
-                run(&["status", "--porcelain", "--untracked-files=no"]).map(|s| !s.is_empty());
+            // Changes under `figures/` (drawn figures and their sidecars, this stage's own
+            // outputs) do not make the drawing code or its data dirty: without the exclusion,
+            // redrawing one committed figure would mark every figure drawn after it.
+            let dirty = run(&[
+                "status",
+                "--porcelain",
+                "--untracked-files=no",
+                "--",
+                ":(top)",
+                ":(top,exclude)figures",
+            ])
+            .map(|s| !s.is_empty());
             (rev, dirty)
         }
         _ => ("unknown".to_string(), None),
