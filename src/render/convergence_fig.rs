@@ -407,18 +407,15 @@ pub fn convergence_figure(run_dirs: &[&Path], out_stem: &Path) -> Result<FigureO
     let fig = ConvergenceFig::read(run_dirs)?;
     let out = write_figure(out_stem, CONVERGENCE_FIG_SIZE, &fig)?;
     let mut inputs: Vec<PathBuf> = Vec::new();
+    // The files of one run directory that the figure reads.
+    let run_files = |d: &Path| [d.join("run.json"), d.join("pathway.csv")];
     for (c, dir) in fig.columns.iter().zip(run_dirs) {
-        inputs.push(dir.join("run.json"));
-        inputs.push(dir.join("pathway.csv"));
+        inputs.extend(run_files(dir));
         if c.c3_rows.is_some() {
-            let d = c3_dir(dir);
-            inputs.push(d.join("run.json"));
-            inputs.push(d.join("pathway.csv"));
+            inputs.extend(run_files(&c3_dir(dir)));
         }
         if c.sym_rows.is_some() {
-            let d = crate::convergence::sibling(dir, SYM_SUFFIX);
-            inputs.push(d.join("run.json"));
-            inputs.push(d.join("pathway.csv"));
+            inputs.extend(run_files(&crate::convergence::sibling(dir, SYM_SUFFIX)));
         }
         if let Some(s) = &c.section {
             inputs.push(dir.join("rest.ply"));
