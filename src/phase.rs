@@ -1206,48 +1206,57 @@ fn solve_points(
         progress(&p.name(), Some(&r), k, total);
         Ok(s)
     };
-    first.par_iter().try_for_each(|p| -> Result<()> {
-        let cached_point = cached(plan, p).is_some();
-        let needs = need_seed(p);
-        let reused = match (cached_point, needs) {
-            (true, false) => Some(None),
-            (true, true) => read_seed(&sweep, plan, p).map(Some),
-            (false, _) => None,
-        };
-        let s = match reused {
-            Some(seed) => {
+    // One rayon job per point (`with_max_len(1)`): a point costs minutes, and rayon's adaptive
+    // splitting would otherwise leave several uncached points in one sequential chunk while the
+    // other thread has only cached ones (measured: a resumed n = 2 sweep ran its two remaining
+    // smallest-f points one after the other on one of the two cores).
+    first
+        .par_iter()
+        .with_max_len(1)
+        .try_for_each(|p| -> Result<()> {
+            let cached_point = cached(plan, p).is_some();
+            let needs = need_seed(p);
+            let reused = match (cached_point, needs) {
+                (true, false) => Some(None),
+                (true, true) => read_seed(&sweep, plan, p).map(Some),
+                (false, _) => None,
+            };
+            let s = match reused {
+                Some(seed) => {
+                    let k = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+                    progress(&p.name(), None, k, total);
+                    seed
+                }
+                None => {
+                    // Not done, or done but its seed shape is gone (shapes are not committed).
+                    let s = solve_one(p, None)?;
+                    if let Some(x) = &s {
+                        write_seed(&sweep, plan, p, x)?;
+                    }
+                    s
+                }
+            };
+            if let Some(x) = s {
+                seeds.lock().expect("seed map").insert(p.gamma.to_bits(), x);
+            }
+            Ok(())
+        })?;
+    rest.par_iter()
+        .with_max_len(1)
+        .try_for_each(|p| -> Result<()> {
+            if cached(plan, p).is_some() {
                 let k = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
                 progress(&p.name(), None, k, total);
-                seed
+                return Ok(());
             }
-            None => {
-                // Not done, or done but its seed shape is gone (shapes are not committed).
-                let s = solve_one(p, None)?;
-                if let Some(x) = &s {
-                    write_seed(&sweep, plan, p, x)?;
-                }
-                s
-            }
-        };
-        if let Some(x) = s {
-            seeds.lock().expect("seed map").insert(p.gamma.to_bits(), x);
-        }
-        Ok(())
-    })?;
-    rest.par_iter().try_for_each(|p| -> Result<()> {
-        if cached(plan, p).is_some() {
-            let k = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
-            progress(&p.name(), None, k, total);
-            return Ok(());
-        }
-        let seed = seeds
-            .lock()
-            .expect("seed map")
-            .get(&p.gamma.to_bits())
-            .cloned();
-        solve_one(p, seed)?;
-        Ok(())
-    })?;
+            let seed = seeds
+                .lock()
+                .expect("seed map")
+                .get(&p.gamma.to_bits())
+                .cloned();
+            solve_one(p, seed)?;
+            Ok(())
+        })?;
     Ok(computed.into_inner())
 }
 

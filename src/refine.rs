@@ -261,8 +261,10 @@ pub fn refine_dirs(
         }
         report.rounds += 1;
         report.solves += tasks.iter().map(|t| t.1.len()).sum::<usize>();
+        // One rayon job per task (each is several full solves; see `phase::solve_points`).
         let outcomes: Vec<(usize, Vec<Tried>, Vec<String>)> = tasks
             .par_iter()
+            .with_max_len(1)
             .map(|(i, qs)| -> Result<_> {
                 let p = &points[*i];
                 let r = results[*i].as_ref().expect("task has a result");
