@@ -261,30 +261,42 @@ pub fn refine_dirs(
         }
         report.rounds += 1;
         report.solves += tasks.iter().map(|t| t.1.len()).sum::<usize>();
-        // One rayon job per task (each is several full solves; see `phase::solve_points`).
-        let outcomes: Vec<(usize, Vec<Tried>, Vec<String>)> = tasks
+        // One rayon job per (point, neighbour) pair, each a full solve (see
+        // `phase::solve_points`): a point with many slow neighbour solves no longer holds one
+        // core while the other idles. The pairs come back in task order, so a round's outcome
+        // does not depend on the scheduling.
+        let pairs: Vec<(usize, usize)> = tasks
+            .iter()
+            .flat_map(|(i, qs)| qs.iter().map(move |&j| (*i, j)))
+            .collect();
+        let solved: Vec<(usize, Option<Tried>, Vec<String>)> = pairs
             .par_iter()
             .with_max_len(1)
-            .map(|(i, qs)| -> Result<_> {
-                let p = &points[*i];
-                let r = results[*i].as_ref().expect("task has a result");
+            .map(|&(i, j)| -> Result<_> {
+                let p = &points[i];
+                let r = results[i].as_ref().expect("task has a result");
                 let model = sweep.model(p)?;
-                let mut tried = Vec::new();
                 let mut skipped = Vec::new();
-                for &j in qs {
-                    let name = branch_name(&points[j]);
-                    let x0 = answers[j].as_ref().expect("task source has an answer");
-                    let solved =
-                        sweep.solve_from(&name, &model, x0, r.symmetry_floor, &mut skipped)?;
-                    if let Some((mut branch, x)) = solved {
-                        branch.seed_energy = results[j].as_ref().map(|q| q.energy);
-                        progress(&p.name(), &points[j].name(), &branch);
-                        tried.push(Tried { branch, x });
-                    }
-                }
-                Ok((*i, tried, skipped))
+                let name = branch_name(&points[j]);
+                let x0 = answers[j].as_ref().expect("task source has an answer");
+                let solved = sweep.solve_from(&name, &model, x0, r.symmetry_floor, &mut skipped)?;
+                let tried = solved.map(|(mut branch, x)| {
+                    branch.seed_energy = results[j].as_ref().map(|q| q.energy);
+                    progress(&p.name(), &points[j].name(), &branch);
+                    Tried { branch, x }
+                });
+                Ok((i, tried, skipped))
             })
             .collect::<Result<_>>()?;
+        let mut outcomes: Vec<(usize, Vec<Tried>, Vec<String>)> = Vec::with_capacity(tasks.len());
+        for (i, tried, skipped) in solved {
+            if outcomes.last().is_none_or(|o| o.0 != i) {
+                outcomes.push((i, Vec::new(), Vec::new()));
+            }
+            let o = outcomes.last_mut().expect("pushed above");
+            o.1.extend(tried);
+            o.2.extend(skipped);
+        }
         // Apply the round (Jacobi: every solve above started from the answers before it).
         let mut next = vec![false; points.len()];
         for (i, tried, skipped) in outcomes {
