@@ -25,6 +25,12 @@
 //! `max_dv`. Converged extra steps are ordinary forward steps; the failed probes are kept in
 //! [`MinVolumeReport::probes`] only. The smallest volume reached is
 //! [`MinVolumeReport::dv_min`].
+//!
+//! [`run_until`] also takes a condition that sees the start shape of the search and every
+//! converged shape of it ([`Verdict`]): it can end the search at a shape (the caller's notion
+//! of "as far as the grain goes", e.g. every aperture closed) or reject a shape (e.g. one that
+//! passed through itself), which then ends the search at the shape before. [`run`] has no
+//! condition.
 
 use crate::contact::{self_intersections, Contact, ContactOptions};
 use crate::error::{Error, Result};
@@ -155,6 +161,25 @@ pub enum MinVolumeStop {
     /// The requested sweep itself ended unconverged: there was no converged shape to go on from
     /// at its last volume.
     SweepFailed,
+    /// The caller's condition ([`Verdict::Stop`]) held at the last converged shape, which is
+    /// the end (the reason is [`MinVolumeReport::condition`]).
+    Condition,
+    /// The caller's condition rejected a converged shape ([`Verdict::Reject`]); the end is the
+    /// converged shape before it (the reason is [`MinVolumeReport::condition`]; the rejected
+    /// volume is the last probe).
+    Rejected,
+}
+
+/// What the condition of [`run_until`] says of a shape of the minimum-volume search.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum Verdict {
+    /// Go on.
+    Continue,
+    /// This shape is the end of the search (why).
+    Stop(String),
+    /// This shape is not acceptable: the end is the shape before it (why). At the search's start
+    /// shape, which has no shape before it in the search, it acts as [`Verdict::Stop`].
+    Reject(String),
 }
 
 /// One failed probe of the minimum-volume search.
@@ -180,6 +205,9 @@ pub struct MinVolumeReport {
     /// The step that failed last (below `min_step` when stopped by it).
     pub last_step: f64,
     pub stopped_by: MinVolumeStop,
+    /// Why the caller's condition ended the search (`Condition`, `Rejected`); absent otherwise.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub condition: Option<String>,
     /// Extra converged steps past the requested volumes.
     pub extra_steps: usize,
     /// Failed probes, in order.
@@ -410,7 +438,24 @@ pub fn run(
     x0: &[f64],
     o: &PathwayOptions,
     keep_all: bool,
+    progress: impl FnMut(&Step, usize, usize),
+) -> Result<Pathway> {
+    run_until(model, x0, o, keep_all, progress, |_, _| {
+        Ok(Verdict::Continue)
+    })
+}
+
+/// [`run`] with a condition on the minimum-volume search (module docs): `check(dv, x)` is
+/// called with the search's start shape and with every shape it converges to, before that
+/// shape is recorded; an error from it ends the run. Without `to_min_volume` it is never
+/// called.
+pub fn run_until(
+    model: &Model,
+    x0: &[f64],
+    o: &PathwayOptions,
+    keep_all: bool,
     mut progress: impl FnMut(&Step, usize, usize),
+    mut check: impl FnMut(f64, &[f64]) -> Result<Verdict>,
 ) -> Result<Pathway> {
     if model.area_barrier != o.area_barrier {
         return Err(Error::Mismatch(format!(
@@ -514,7 +559,7 @@ pub fn run(
         }
     }
     if let Some(m) = o.to_min_volume {
-        path.min_volume = Some(st.min_volume(&m, &mut path, &mut progress)?);
+        path.min_volume = Some(st.min_volume(&m, &mut path, &mut progress, &mut check)?);
     }
     if o.backward {
         // From the last forward shape back through the requested volumes (the last one again
@@ -692,6 +737,7 @@ impl Sweep<'_, '_> {
         m: &MinVolumeOptions,
         path: &mut Pathway,
         progress: &mut impl FnMut(&Step, usize, usize),
+        check: &mut impl FnMut(f64, &[f64]) -> Result<Verdict>,
     ) -> Result<MinVolumeReport> {
         let dv = &self.o.dv;
         let mut h = if m.step > 0.0 {
@@ -711,6 +757,7 @@ impl Sweep<'_, '_> {
             v_min_over_v0: 1.0 - last_ok.unwrap_or(f64::NAN),
             last_step: h,
             stopped_by: MinVolumeStop::SweepFailed,
+            condition: None,
             extra_steps: 0,
             probes: Vec::new(),
         };
@@ -727,7 +774,16 @@ impl Sweep<'_, '_> {
             return Ok(report);
         };
         let mut x_ok = self.x.clone();
+        let mut verdict = check(dv_ok, &x_ok)?;
         loop {
+            match std::mem::replace(&mut verdict, Verdict::Continue) {
+                Verdict::Continue => {}
+                Verdict::Stop(why) | Verdict::Reject(why) => {
+                    report.stopped_by = MinVolumeStop::Condition;
+                    report.condition = Some(why);
+                    break;
+                }
+            }
             if h < m.min_step * (1.0 - 1e-9) {
                 report.stopped_by = MinVolumeStop::MinStep;
                 break;
@@ -740,7 +796,26 @@ impl Sweep<'_, '_> {
             self.total = self.total.max(self.done + 1);
             self.start(target);
             let rep = self.solve(target)?;
+            let v = if rep.converged {
+                check(target, &self.x)?
+            } else {
+                Verdict::Continue
+            };
+            if let Verdict::Reject(why) = v {
+                report.probes.push(Probe {
+                    dv: target,
+                    step: h,
+                    stop: rep.stop,
+                    kkt: rep.kkt,
+                    vol_err: rep.vol_err,
+                });
+                self.x.copy_from_slice(&x_ok);
+                report.stopped_by = MinVolumeStop::Rejected;
+                report.condition = Some(why);
+                break;
+            }
             if rep.converged {
+                verdict = v;
                 self.record(Direction::Forward, target, rep, path, progress);
                 dv_ok = target;
                 x_ok.copy_from_slice(&self.x);
@@ -886,6 +961,88 @@ mod tests {
     }
 
     #[test]
+    fn the_condition_ends_the_minimum_volume_search_where_it_says() {
+        // A condition that stops at the first shape past 0.2 ends the search there; one that
+        // rejects it ends the search at the shape before, and the rejected volume is the last
+        // probe. The start shape (0.1) is shown to the condition first.
+        let model = tricolpate(40.0, 1000.0, 0.1);
+        let o = PathwayOptions {
+            dv: parse_volumes("0:0.1:0.05").unwrap(),
+            to_min_volume: Some(MinVolumeOptions {
+                min_step: 0.01,
+                max_dv: 0.5,
+                ..Default::default()
+            }),
+            ..Default::default()
+        };
+        let mut seen = Vec::new();
+        let stop = run_until(
+            &model,
+            &model.x_rest,
+            &o,
+            false,
+            |_, _, _| {},
+            |dv, x| {
+                assert_eq!(x.len(), model.x_rest.len());
+                seen.push(dv);
+                Ok(if dv > 0.2 {
+                    Verdict::Stop(format!("past 0.2 at {dv}"))
+                } else {
+                    Verdict::Continue
+                })
+            },
+        )
+        .unwrap();
+        let m = stop.min_volume.as_ref().unwrap();
+        assert_eq!(seen.first(), Some(&0.1));
+        assert_eq!(m.stopped_by, MinVolumeStop::Condition);
+        assert_eq!(m.dv_min, 0.25, "{m:?}");
+        assert_eq!(m.condition.as_deref(), Some("past 0.2 at 0.25"));
+        assert_eq!(stop.steps.last().unwrap().dv, 0.25);
+        assert!(stop.shapes.iter().any(|(_, v, _)| *v == 0.25));
+        let reject = run_until(
+            &model,
+            &model.x_rest,
+            &o,
+            false,
+            |_, _, _| {},
+            |dv, _| {
+                Ok(if dv > 0.2 {
+                    Verdict::Reject("too far".into())
+                } else {
+                    Verdict::Continue
+                })
+            },
+        )
+        .unwrap();
+        let r = reject.min_volume.as_ref().unwrap();
+        assert_eq!(r.stopped_by, MinVolumeStop::Rejected);
+        assert_eq!(r.dv_min, 0.2, "{r:?}");
+        assert_eq!(r.probes.last().map(|p| p.dv), Some(0.25));
+        assert_eq!(reject.steps.last().unwrap().dv, 0.2);
+        // The kept end shape is the one solved at 0.2, not the rejected one.
+        let (_, _, x_end) = reject.shapes.iter().find(|(_, v, _)| *v == 0.2).unwrap();
+        let v_end = model.volume(x_end);
+        assert!(
+            (v_end / model.v0 - 0.8).abs() < 1e-8,
+            "{}",
+            v_end / model.v0
+        );
+        // A stop at the start shape ends the search before any extra step.
+        let at_start = run_until(
+            &model,
+            &model.x_rest,
+            &o,
+            false,
+            |_, _, _| {},
+            |_, _| Ok(Verdict::Stop("at once".into())),
+        )
+        .unwrap();
+        let s = at_start.min_volume.unwrap();
+        assert_eq!((s.dv_min, s.extra_steps), (0.1, 0));
+    }
+
+    #[test]
     fn driven_past_closure_the_barrier_keeps_the_shell_from_passing_through_itself() {
         // Tricolpate, f = 0.01, gamma = 10000 on a coarse mesh, dried until all three colpi are
         // closed (Delta V/V0 = 0.45 at this resolution) and then on to the minimum volume.
@@ -928,7 +1085,9 @@ mod tests {
         assert!(match m.stopped_by {
             MinVolumeStop::MinStep => m.last_step < 0.02,
             MinVolumeStop::MaxDv => m.dv_min + m.last_step > 0.5,
-            MinVolumeStop::SweepFailed => false,
+            MinVolumeStop::SweepFailed | MinVolumeStop::Condition | MinVolumeStop::Rejected => {
+                false
+            }
         });
         assert!(a.shapes.iter().any(|(_, v, _)| *v == m.dv_min));
         // Without the term the same pathway passes faces through each other.

@@ -221,6 +221,11 @@ pub struct PhaseContext {
     /// false, so that stamps of diagrams without it are those from before the option existed.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub min_volume: bool,
+    /// The rule that ends the minimum-volume search ([`MIN_VOLUME_RULE`]) when `min_volume` is
+    /// on, so that a change of the rule changes the stamp; absent otherwise (and in stamps from
+    /// before the rule existed, whose search ran to its cap).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub min_volume_rule: Option<String>,
     /// Area-barrier threshold of every sweep (None: off; see [`crate::model::barrier`]).
     #[serde(default)]
     pub area_barrier: Option<f64>,
@@ -392,6 +397,7 @@ impl PhaseScene {
                 f_seed: fs_sorted[0],
                 contact: p.contact,
                 min_volume: p.min_volume,
+                min_volume_rule: p.min_volume.then(|| MIN_VOLUME_RULE.to_string()),
                 area_barrier: match p.area_barrier {
                     0.0 => None,
                     t if t.is_finite() && t > 0.0 && t < 1.0 => Some(t),
@@ -497,6 +503,10 @@ pub struct PointResult {
     pub min_volume_dv: Option<f64>,
     #[serde(default)]
     pub min_volume_stop: Option<String>,
+    /// The shape where the minimum-volume search ended, read like an answer (absent when the
+    /// scene does not ask for the search, or it could not run).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub min_volume_end: Option<MinVolumeEnd>,
     pub cn: f64,
     pub mirror: f64,
     pub n_closed: usize,
@@ -510,6 +520,112 @@ pub struct PointResult {
     /// Branches that could not be started, with the reason.
     pub skipped: Vec<String>,
     pub section: Vec<SectionPath>,
+}
+
+/// The end of a point's minimum-volume search ([`PhaseContext::min_volume`]), the shape the
+/// SI reads the monocolpate diagram from: the pathway followed "to the point of minimum
+/// achievable volume or to the point where it becomes obvious that the apertures do not close".
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct MinVolumeEnd {
+    /// Delta V/V0 of the end shape.
+    pub dv: f64,
+    /// Why the search ended: `condition` (the rule of [`MIN_VOLUME_RULE`] held), `rejected`
+    /// (the next shape crossed itself), `min_step`, `max_dv` or `sweep_failed`
+    /// ([`pathway::MinVolumeStop`]).
+    pub stop: pathway::MinVolumeStop,
+    /// The rule's reason, when it ended the search.
+    pub condition: Option<String>,
+    /// Regime of the end shape, against the point's noise floor.
+    pub regime: Regime,
+    pub n_closed: usize,
+    /// Rim gap of every aperture in the equatorial band over a (None: no band vertices).
+    pub gap_a: Vec<Option<f64>>,
+    /// Apertures whose rims passed each other (counted closed).
+    pub crossed: usize,
+    pub cn: f64,
+    pub mirror: f64,
+    /// The interior exine is sunken (the classifier's `exine_deformed`).
+    pub exine_deformed: bool,
+    pub elongation: f64,
+    /// E/rho_ex of the end shape (elastic and barrier, as `energy`).
+    pub energy: f64,
+    /// Smallest and largest edge strain (l - l0)/l0 of the end shape, and of the exine alone.
+    pub strain_min: f64,
+    pub strain_max: f64,
+    pub exine_strain_min: Option<f64>,
+    pub exine_strain_max: Option<f64>,
+    /// Self-intersecting face pairs of the end shape (0 for a physical shape).
+    pub intersections: usize,
+    /// Converged volume steps past the diagram's volume.
+    pub extra_steps: usize,
+}
+
+/// The rule that ends the minimum-volume search of a phase diagram, checked on the search's
+/// start shape (the point's answer at the diagram's volume) and on every shape it converges to:
+/// - every aperture closed ([`crate::analysis::CLOSED_GAP_A`] or crossed rims): the end;
+/// - the widest open rim gap grew at each of the last [`REOPEN_STEPS`] converged steps, by
+///   [`REOPEN_RISE_A`] a or more in all: the colpus has passed its narrowest and is opening
+///   again, so it will not close; the end;
+/// - the shape has a self-intersecting face pair (within the one ring the contact term
+///   excludes, where nothing stops it): not a physical shell; the end is the shape before.
+///
+/// The search's own limits (steps halved down to 1e-3, Delta V/V0 at most 0.9) still apply.
+/// The string is part of every such point's stamp.
+pub const MIN_VOLUME_RULE: &str = "all-closed | gap-rising:3:1a | self-intersection";
+
+/// Converged steps of growing rim gap after which the minimum-volume search ends.
+/// Reason: one rising step can be the rims adjusting as they come into contact; three steps
+/// (0.03 in Delta V/V0) of steady rise mean the narrowest point has been passed.
+pub const REOPEN_STEPS: usize = 3;
+
+/// Total rise (over a) of the widest open gap over [`REOPEN_STEPS`] that ends the search.
+/// Reason: above the sub-edge wobble of the nearest-vertex distance between two jagged rims.
+pub const REOPEN_RISE_A: f64 = 1.0;
+
+/// The rule of [`MIN_VOLUME_RULE`], fed one shape at a time.
+#[derive(Default)]
+struct ClosureWatch {
+    /// The widest open gap (over a) of every shape seen.
+    widest: Vec<f64>,
+}
+
+impl ClosureWatch {
+    fn verdict(&mut self, d: &crate::analysis::Descriptors) -> pathway::Verdict {
+        use pathway::Verdict;
+        if d.intersections > 0 {
+            return Verdict::Reject(format!(
+                "{} self-intersecting face pairs ({} within one ring)",
+                d.intersections, d.intersections_one_ring
+            ));
+        }
+        let c = &d.closure;
+        if c.all_closed {
+            return Verdict::Stop(format!("all {} apertures closed", c.n_closed));
+        }
+        let widest = c
+            .apertures
+            .iter()
+            .filter(|a| !a.closed)
+            .filter_map(|a| a.min_gap_a)
+            .fold(f64::NAN, f64::max);
+        if widest.is_finite() {
+            self.widest.push(widest);
+        }
+        let w = &self.widest;
+        if w.len() > REOPEN_STEPS {
+            let tail = &w[w.len() - REOPEN_STEPS - 1..];
+            let rising = tail.windows(2).all(|p| p[1] > p[0]);
+            let rise = tail[REOPEN_STEPS] - tail[0];
+            if rising && rise >= REOPEN_RISE_A {
+                return Verdict::Stop(format!(
+                    "rim gap rising for {REOPEN_STEPS} steps ({:.2} a -> {:.2} a): the \
+                     apertures are opening again",
+                    tail[0], tail[REOPEN_STEPS]
+                ));
+            }
+        }
+        Verdict::Continue
+    }
 }
 
 /// Stamp of a point: a hash of the context, (f, gamma) and the package version (hex).
@@ -711,22 +827,35 @@ impl<'a> Sweep<'a> {
             .collect();
         // The answer: lowest converged energy (lowest kkt if none converged).
         let best = choose(&branches);
-        // Minimum achievable volume: from the forward pathway's last shape, on past it.
-        let (mut min_volume_dv, mut min_volume_stop) = (None, None);
-        if ctx.min_volume {
-            if let (Some(last), Some(x_last)) = (fwd.steps.last(), fwd.all_shapes.last()) {
-                if last.report.converged {
-                    let mut o = self.options(vec![last.dv], vec![]);
-                    o.to_min_volume = Some(pathway::MinVolumeOptions {
-                        step: h,
-                        ..Default::default()
-                    });
-                    let mv = self.branch_run("min-volume", &model, x_last, &o, &mut skipped);
-                    if let Some(r) = mv.and_then(|p| p.min_volume) {
+        // Minimum achievable volume: from the answer, on past the diagram's volume.
+        let (mut min_volume_dv, mut min_volume_stop, mut min_volume_end) = (None, None, None);
+        if ctx.min_volume && admissible(&branches[best]) {
+            let mut o = self.options(vec![dv], vec![]);
+            o.to_min_volume = Some(pathway::MinVolumeOptions {
+                step: h,
+                ..Default::default()
+            });
+            let mut watch = ClosureWatch::default();
+            let run = pathway::run_until(
+                &model,
+                &candidates[best].x,
+                &o,
+                false,
+                |_, _, _| {},
+                |v, x| {
+                    let d = analyze::describe(&self.analyzer, &format!("min-volume {v}"), x)?;
+                    Ok(watch.verdict(&d))
+                },
+            );
+            match run {
+                Ok(path) => {
+                    if let Some(r) = &path.min_volume {
                         min_volume_dv = Some(r.dv_min);
                         min_volume_stop = Some(format!("{:?}", r.stopped_by));
+                        min_volume_end = self.min_volume_end(&model, &path, r, floor)?;
                     }
                 }
+                Err(e) => skipped.push(format!("min-volume: {e}")),
             }
         }
         let x_best = candidates[best].x.clone();
@@ -757,6 +886,7 @@ impl<'a> Sweep<'a> {
             reached_dv,
             min_volume_dv,
             min_volume_stop,
+            min_volume_end,
             cn: 0.0,
             mirror: 0.0,
             n_closed: 0,
@@ -827,6 +957,55 @@ impl<'a> Sweep<'a> {
             })
             .collect();
         Ok(())
+    }
+
+    /// Read the end shape of a minimum-volume search (None if the search kept no shape).
+    fn min_volume_end(
+        &self,
+        model: &Model,
+        path: &Pathway,
+        r: &pathway::MinVolumeReport,
+        floor: f64,
+    ) -> Result<Option<MinVolumeEnd>> {
+        let Some((_, _, x)) = path
+            .shapes
+            .iter()
+            .rev()
+            .find(|(d, v, _)| *d == pathway::Direction::Forward && (v - r.dv_min).abs() < 1e-9)
+        else {
+            return Ok(None);
+        };
+        let d = analyze::describe(&self.analyzer, "min-volume end", x)?;
+        let cl = crate::analysis::classify_explained(&d, floor);
+        let energy = model.energy(x).total();
+        let s = &d.strain;
+        for v in [energy, d.bbox.elongation, s.min.strain, s.max.strain] {
+            if !v.is_finite() {
+                return Err(Error::Numerical(
+                    "non-finite energy, size or strain at the minimum-volume end".into(),
+                ));
+            }
+        }
+        Ok(Some(MinVolumeEnd {
+            dv: r.dv_min,
+            stop: r.stopped_by,
+            condition: r.condition.clone(),
+            regime: cl.regime,
+            n_closed: d.closure.n_closed,
+            gap_a: d.closure.apertures.iter().map(|a| a.min_gap_a).collect(),
+            crossed: d.closure.apertures.iter().filter(|a| a.crossed).count(),
+            cn: d.symmetry.cn,
+            mirror: d.symmetry.mirror,
+            exine_deformed: cl.exine_deformed,
+            elongation: d.bbox.elongation,
+            energy,
+            strain_min: s.min.strain,
+            strain_max: s.max.strain,
+            exine_strain_min: s.exine_min,
+            exine_strain_max: s.exine_max,
+            intersections: d.intersections,
+            extra_steps: r.extra_steps,
+        }))
     }
 
     /// The model of a grid point (the sweep's mesh, the point's material, the scene's barrier).
@@ -1270,6 +1449,9 @@ const ROW_NULLABLE: &[&str] = &[
     "e_jitter_min",
     "e_symmetric",
     "e_neighbour",
+    "min_volume_regime",
+    "min_volume_gap_a",
+    "min_volume_mirror",
 ];
 
 /// One row of `<scene>.csv`.
@@ -1312,6 +1494,23 @@ pub struct Row {
     /// not refined.
     #[serde(default)]
     pub e_neighbour: Option<f64>,
+    /// Regime, widest rim gap (over a) and mirror measure of the minimum-volume end
+    /// ([`MinVolumeEnd`]); empty where the scene does not follow the pathway that far. Fig. 4
+    /// draws the n = 1 diagram from this regime, as the SI does.
+    #[serde(default)]
+    pub min_volume_regime: Option<Regime>,
+    #[serde(default)]
+    pub min_volume_gap_a: Option<f64>,
+    #[serde(default)]
+    pub min_volume_mirror: Option<f64>,
+}
+
+impl Row {
+    /// The regime Fig. 4 draws: at the minimum-volume end where the point has one, else at the
+    /// diagram's volume.
+    pub fn fig4_regime(&self) -> Regime {
+        self.min_volume_regime.unwrap_or(self.regime)
+    }
 }
 
 impl From<&PointResult> for Row {
@@ -1353,6 +1552,12 @@ impl From<&PointResult> for Row {
             e_barrier: r.e_barrier,
             barrier_faces: r.barrier_faces,
             e_neighbour: e(&|n| branch_kind(n) == "neighbour"),
+            min_volume_regime: r.min_volume_end.as_ref().map(|m| m.regime),
+            min_volume_gap_a: r.min_volume_end.as_ref().and_then(|m| {
+                let w = m.gap_a.iter().flatten().fold(f64::NAN, |a, &b| a.max(b));
+                w.is_finite().then_some(w)
+            }),
+            min_volume_mirror: r.min_volume_end.as_ref().map(|m| m.mirror),
         }
     }
 }
@@ -1711,6 +1916,82 @@ gamma = [1000, 7000]
             "{}",
             plan(&no_contact)
         );
+    }
+
+    /// n = 1 with the minimum-volume search: every point's search starts at the answer and
+    /// ends by the rule (or its limits), and its end is read, consistent with why it ended.
+    #[test]
+    fn the_minimum_volume_search_ends_by_its_rule_and_is_read() {
+        let dir = std::env::temp_dir().join(format!("pollen-phase-mv-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let text = r#"
+name = "phase_mv"
+[mesh]
+r2 = 40.0
+[phase]
+n = 1
+dv = 0.2
+dv_step = 0.05
+min_volume = true
+[grid]
+f = [0.05]
+gamma = [3000]
+[branch]
+overshoot = 0.05
+jitter_seeds = []
+symmetric = false
+"#;
+        let s: PhaseScene = toml::from_str(text).unwrap();
+        let plan = s.plan(Path::new("mv.toml"), false, &dir).unwrap();
+        assert_eq!(plan.ctx.min_volume_rule.as_deref(), Some(MIN_VOLUME_RULE));
+        let without = PhaseContext {
+            min_volume_rule: None,
+            ..plan.ctx.clone()
+        };
+        assert_ne!(
+            stamp(&plan.ctx, &plan.points[0]),
+            stamp(&without, &plan.points[0])
+        );
+        run(Path::new("mv.toml"), &plan, |_, _, _, _| {}).unwrap();
+        let r: PointResult = serde_json::from_str(
+            &std::fs::read_to_string(dir.join("phase_mv/f0.05_g3000/point.json")).unwrap(),
+        )
+        .unwrap();
+        let m = r.min_volume_end.as_ref().expect("the search was read");
+        eprintln!("{m:?}");
+        assert!(r.converged);
+        assert_eq!(r.min_volume_dv, Some(m.dv));
+        assert!(m.dv >= r.dv && m.dv <= 0.9);
+        assert_eq!(m.intersections, 0, "the end is a physical shape");
+        assert!(
+            m.energy >= r.energy,
+            "drier than the answer, so more strained"
+        );
+        use pathway::MinVolumeStop as S;
+        match m.stop {
+            S::Condition => {
+                let why = m.condition.as_deref().unwrap();
+                if why.starts_with("all") {
+                    assert_eq!(m.n_closed, 1);
+                } else {
+                    assert!(why.starts_with("rim gap rising"), "{why}");
+                    assert_eq!(m.n_closed, 0);
+                }
+            }
+            S::Rejected => {
+                assert!(m
+                    .condition
+                    .as_deref()
+                    .unwrap()
+                    .contains("self-intersecting"))
+            }
+            S::MinStep | S::MaxDv => assert!(m.condition.is_none()),
+            S::SweepFailed => panic!("the answer converged"),
+        }
+        let rows = read_csv(&dir.join("phase_mv.csv")).unwrap();
+        assert_eq!(rows[0].min_volume_regime, Some(m.regime));
+        assert_eq!(rows[0].fig4_regime(), m.regime);
+        let _ = std::fs::remove_dir_all(&dir);
     }
 
     /// A whole (tiny) diagram: every point converges, is classified, the CSVs are complete and

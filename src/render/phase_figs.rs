@@ -368,11 +368,19 @@ impl Draw for RegimeMap {
                 )?;
                 for (i, &f) in fs.iter().enumerate() {
                     let x0 = left + cw * i as i32;
+                    if d.row(f, g).is_none() && d.missing.iter().any(|p| p.f == f && p.gamma == g) {
+                        panel
+                            .draw(&Rectangle::new(
+                                [(x0, y0), (x0 + cw - 1, y0 + chh - 1)],
+                                RGBColor(0xe4, 0xe4, 0xe4).filled(),
+                            ))
+                            .map_err(drawing_error("missing cell"))?;
+                    }
                     if let Some(r) = d.row(f, g) {
                         panel
                             .draw(&Rectangle::new(
                                 [(x0, y0), (x0 + cw - 1, y0 + chh - 1)],
-                                regime_color(r.regime).filled(),
+                                regime_color(r.fig4_regime()).filled(),
                             ))
                             .map_err(drawing_error("regime cell"))?;
                         if !r.converged {
@@ -455,7 +463,18 @@ pub fn regime_map_figure(stems: &[(String, &Path)], out: &Path) -> Result<Figure
     for (title, stem) in stems {
         let csv = stem.with_extension("csv");
         if csv.exists() {
-            panels.push((title.clone(), Some(PhaseData::read(stem)?)));
+            let data = PhaseData::read(stem)?;
+            // Say what a panel's colours mean where it is not the plain diagram: regimes read
+            // at the minimum-volume end (n = 1, as in the SI), a partial grid (grey cells).
+            let mut title = title.clone();
+            if data.rows.iter().any(|r| r.min_volume_regime.is_some()) {
+                title.push_str(", at min. volume");
+            }
+            if !data.missing.is_empty() {
+                let all = data.rows.len() + data.missing.len();
+                title.push_str(&format!(" ({} of {all} points)", data.rows.len()));
+            }
+            panels.push((title, Some(data)));
             inputs.push(csv);
         } else {
             panels.push((title.clone(), None));
@@ -509,6 +528,9 @@ mod tests {
             e_barrier: 0.0,
             barrier_faces: 0,
             e_neighbour: None,
+            min_volume_regime: None,
+            min_volume_gap_a: None,
+            min_volume_mirror: None,
         }
     }
 
