@@ -803,6 +803,7 @@ fn run(cli: Cli) -> Result<()> {
                         .unwrap_or_default()
                         .to_string_lossy()
                         .trim_start_matches("phase_n")
+                        .trim_end_matches("_partial")
                         .to_string();
                     (format!("n = {n}"), p.as_path())
                 })

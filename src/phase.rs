@@ -1918,6 +1918,49 @@ gamma = [1000, 7000]
         );
     }
 
+    /// The closure rule on descriptors of the rest sphere (n = 1, coarse) with its gap and
+    /// closure set by hand: closed stops, a gap rising by >= 1 a over 3 steps stops, a smaller
+    /// or interrupted rise does not, a self-intersection rejects.
+    #[test]
+    fn the_closure_watch_follows_its_rule() {
+        use pathway::Verdict;
+        let s: PhaseScene = toml::from_str(&SCENE.replace("n = 3", "n = 1")).unwrap();
+        let plan = s.plan(Path::new("t.toml"), true, Path::new("d")).unwrap();
+        let sweep = Sweep::new(&plan.ctx).unwrap();
+        let rest = analyze::describe(&sweep.analyzer, "rest", sweep.rest.flat()).unwrap();
+        assert_eq!(rest.closure.apertures.len(), 1);
+        let at = |gap: f64| {
+            let mut d = rest.clone();
+            d.closure.apertures[0].min_gap_a = Some(gap);
+            d
+        };
+        let feed = |gaps: &[f64]| {
+            let mut w = ClosureWatch::default();
+            gaps.iter().map(|&g| w.verdict(&at(g))).collect::<Vec<_>>()
+        };
+        let stops = |v: &[Verdict]| v.iter().filter(|v| **v != Verdict::Continue).count();
+        // Narrowing, then rising 0.4 a per step for three steps: stops at the third rise only.
+        let v = feed(&[9.0, 6.0, 5.0, 5.4, 5.8, 6.2]);
+        assert_eq!(stops(&v[..5]), 0, "{v:?}");
+        assert!(
+            matches!(&v[5], Verdict::Stop(w) if w.contains("rising")),
+            "{v:?}"
+        );
+        // Rising by less than 1 a in all, or with a dip in between: no stop.
+        assert_eq!(stops(&feed(&[5.0, 5.2, 5.4, 5.6, 5.8])), 0);
+        assert_eq!(stops(&feed(&[5.0, 6.0, 5.9, 7.0, 8.0])), 0);
+        // All apertures closed: stop at once.
+        let mut closed = at(0.5);
+        closed.closure.apertures[0].closed = true;
+        closed.closure.n_closed = 1;
+        closed.closure.all_closed = true;
+        let mut w = ClosureWatch::default();
+        assert!(matches!(w.verdict(&closed), Verdict::Stop(m) if m.contains("closed")));
+        // A shape that crosses itself is rejected, closed or not.
+        closed.intersections = 2;
+        assert!(matches!(w.verdict(&closed), Verdict::Reject(_)));
+    }
+
     /// n = 1 with the minimum-volume search: every point's search starts at the answer and
     /// ends by the rule (or its limits), and its end is read, consistent with why it ended.
     #[test]
