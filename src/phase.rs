@@ -540,6 +540,9 @@ pub struct MinVolumeEnd {
     pub n_closed: usize,
     /// Rim gap of every aperture in the equatorial band over a (None: no band vertices).
     pub gap_a: Vec<Option<f64>>,
+    /// Azimuthal rim opening of every aperture over a (negative: crossed; None: no band
+    /// vertices; [`crate::analysis::ApertureClosure::opening_a`]).
+    pub opening_a: Vec<Option<f64>>,
     /// Apertures whose rims passed each other (counted closed).
     pub crossed: usize,
     pub cn: f64,
@@ -563,29 +566,32 @@ pub struct MinVolumeEnd {
 /// The rule that ends the minimum-volume search of a phase diagram, checked on the search's
 /// start shape (the point's answer at the diagram's volume) and on every shape it converges to:
 /// - every aperture closed ([`crate::analysis::CLOSED_GAP_A`] or crossed rims): the end;
-/// - the widest open rim gap grew at each of the last [`REOPEN_STEPS`] converged steps, by
-///   [`REOPEN_RISE_A`] a or more in all: the colpus has passed its narrowest and is opening
-///   again, so it will not close; the end;
+/// - the widest azimuthal rim opening of the open apertures
+///   ([`crate::analysis::ApertureClosure::opening_a`]) grew at each of the last
+///   [`REOPEN_STEPS`] converged steps, by [`REOPEN_RISE_A`] a or more in all: the aperture has
+///   passed its narrowest and is opening again, so it will not close; the end. (The opening,
+///   not the rim gap: the gap also grows while rims slide past each other, which is a closure
+///   in progress.)
 /// - the shape has a self-intersecting face pair (within the one ring the contact term
 ///   excludes, where nothing stops it): not a physical shell; the end is the shape before.
 ///
 /// The search's own limits (steps halved down to 1e-3, Delta V/V0 at most 0.9) still apply.
 /// The string is part of every such point's stamp.
-pub const MIN_VOLUME_RULE: &str = "all-closed | gap-rising:3:1a | self-intersection";
+pub const MIN_VOLUME_RULE: &str = "all-closed | opening-rising:3:1a | self-intersection";
 
-/// Converged steps of growing rim gap after which the minimum-volume search ends.
+/// Converged steps of growing rim opening after which the minimum-volume search ends.
 /// Reason: one rising step can be the rims adjusting as they come into contact; three steps
 /// (0.03 in Delta V/V0) of steady rise mean the narrowest point has been passed.
 pub const REOPEN_STEPS: usize = 3;
 
-/// Total rise (over a) of the widest open gap over [`REOPEN_STEPS`] that ends the search.
-/// Reason: above the sub-edge wobble of the nearest-vertex distance between two jagged rims.
+/// Total rise (over a) of the widest opening over [`REOPEN_STEPS`] that ends the search.
+/// Reason: above the sub-edge wobble of jagged rims, far below a colpus mouth (17 a).
 pub const REOPEN_RISE_A: f64 = 1.0;
 
 /// The rule of [`MIN_VOLUME_RULE`], fed one shape at a time.
 #[derive(Default)]
 struct ClosureWatch {
-    /// The widest open gap (over a) of every shape seen.
+    /// The widest opening (over a) of every shape seen.
     widest: Vec<f64>,
 }
 
@@ -606,7 +612,7 @@ impl ClosureWatch {
             .apertures
             .iter()
             .filter(|a| !a.closed)
-            .filter_map(|a| a.min_gap_a)
+            .filter_map(|a| a.opening_a)
             .fold(f64::NAN, f64::max);
         if widest.is_finite() {
             self.widest.push(widest);
@@ -618,7 +624,7 @@ impl ClosureWatch {
             let rise = tail[REOPEN_STEPS] - tail[0];
             if rising && rise >= REOPEN_RISE_A {
                 return Verdict::Stop(format!(
-                    "rim gap rising for {REOPEN_STEPS} steps ({:.2} a -> {:.2} a): the \
+                    "rim opening rising for {REOPEN_STEPS} steps ({:.2} a -> {:.2} a): the \
                      apertures are opening again",
                     tail[0], tail[REOPEN_STEPS]
                 ));
@@ -993,6 +999,7 @@ impl<'a> Sweep<'a> {
             regime: cl.regime,
             n_closed: d.closure.n_closed,
             gap_a: d.closure.apertures.iter().map(|a| a.min_gap_a).collect(),
+            opening_a: d.closure.apertures.iter().map(|a| a.opening_a).collect(),
             crossed: d.closure.apertures.iter().filter(|a| a.crossed).count(),
             cn: d.symmetry.cn,
             mirror: d.symmetry.mirror,
@@ -1452,6 +1459,7 @@ const ROW_NULLABLE: &[&str] = &[
     "min_volume_regime",
     "min_volume_gap_a",
     "min_volume_mirror",
+    "min_volume_opening_a",
 ];
 
 /// One row of `<scene>.csv`.
@@ -1503,6 +1511,9 @@ pub struct Row {
     pub min_volume_gap_a: Option<f64>,
     #[serde(default)]
     pub min_volume_mirror: Option<f64>,
+    /// Widest azimuthal rim opening (over a; negative: crossed) at the minimum-volume end.
+    #[serde(default)]
+    pub min_volume_opening_a: Option<f64>,
 }
 
 impl Row {
@@ -1558,6 +1569,14 @@ impl From<&PointResult> for Row {
                 w.is_finite().then_some(w)
             }),
             min_volume_mirror: r.min_volume_end.as_ref().map(|m| m.mirror),
+            min_volume_opening_a: r.min_volume_end.as_ref().and_then(|m| {
+                let w = m
+                    .opening_a
+                    .iter()
+                    .flatten()
+                    .fold(f64::NAN, |a, &b| a.max(b));
+                w.is_finite().then_some(w)
+            }),
         }
     }
 }
@@ -1918,8 +1937,8 @@ gamma = [1000, 7000]
         );
     }
 
-    /// The closure rule on descriptors of the rest sphere (n = 1, coarse) with its gap and
-    /// closure set by hand: closed stops, a gap rising by >= 1 a over 3 steps stops, a smaller
+    /// The closure rule on descriptors of the rest sphere (n = 1, coarse) with its opening and
+    /// closure set by hand: closed stops, an opening rising by >= 1 a over 3 steps stops, a smaller
     /// or interrupted rise does not, a self-intersection rejects.
     #[test]
     fn the_closure_watch_follows_its_rule() {
@@ -1931,7 +1950,7 @@ gamma = [1000, 7000]
         assert_eq!(rest.closure.apertures.len(), 1);
         let at = |gap: f64| {
             let mut d = rest.clone();
-            d.closure.apertures[0].min_gap_a = Some(gap);
+            d.closure.apertures[0].opening_a = Some(gap);
             d
         };
         let feed = |gaps: &[f64]| {
@@ -2017,7 +2036,7 @@ symmetric = false
                 if why.starts_with("all") {
                     assert_eq!(m.n_closed, 1);
                 } else {
-                    assert!(why.starts_with("rim gap rising"), "{why}");
+                    assert!(why.starts_with("rim opening rising"), "{why}");
                     assert_eq!(m.n_closed, 0);
                 }
             }

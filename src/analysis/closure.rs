@@ -70,6 +70,18 @@ pub(super) fn rims(
         .collect()
 }
 
+/// Mean distance of vertices from the z axis through `c`.
+fn mean_axis_distance(x: &[[f64; 3]], vs: &[u32], c: [f64; 3]) -> f64 {
+    let s: f64 = vs
+        .iter()
+        .map(|&v| {
+            let p = x[v as usize];
+            (p[0] - c[0]).hypot(p[1] - c[1])
+        })
+        .sum();
+    s / vs.len().max(1) as f64
+}
+
 /// Mean azimuth of vertices about the axis through `c`, relative to `centre` (in (-pi, pi]).
 fn mean_rel_azimuth(x: &[[f64; 3]], vs: &[u32], c: [f64; 3], centre: f64) -> f64 {
     let s: f64 = vs
@@ -99,10 +111,14 @@ pub(super) fn closure(an: &Analyzer, x: &[[f64; 3]], c: [f64; 3]) -> Closure {
                 }
             }
             let min_gap_a = best.map(|(d, _)| d / an.a);
-            let crossed = !r.band_left.is_empty()
-                && !r.band_right.is_empty()
-                && mean_rel_azimuth(x, &r.band_right, c, an.layout.centre(k))
-                    < mean_rel_azimuth(x, &r.band_left, c, an.layout.centre(k));
+            let has_band = !r.band_left.is_empty() && !r.band_right.is_empty();
+            let dphi = mean_rel_azimuth(x, &r.band_right, c, an.layout.centre(k))
+                - mean_rel_azimuth(x, &r.band_left, c, an.layout.centre(k));
+            let crossed = has_band && dphi < 0.0;
+            let rho = 0.5
+                * (mean_axis_distance(x, &r.band_left, c)
+                    + mean_axis_distance(x, &r.band_right, c));
+            let opening_a = has_band.then_some(dphi * rho / an.a);
             let closed = crossed || min_gap_a.is_some_and(|g| g < CLOSED_GAP_A);
             let zipped = r
                 .left
@@ -120,6 +136,7 @@ pub(super) fn closure(an: &Analyzer, x: &[[f64; 3]], c: [f64; 3]) -> Closure {
                 band_left: r.band_left.len(),
                 band_right: r.band_right.len(),
                 min_gap_a,
+                opening_a,
                 closest: best.map(|(_, p)| p),
                 crossed,
                 closed,

@@ -477,6 +477,15 @@ pub struct ApertureClosure {
     /// Minimum left-right rim vertex distance in the band, in units of a (None if a side has no
     /// band vertex).
     pub min_gap_a: Option<f64>,
+    /// Azimuthal opening of the band rims over a: (mean azimuth of the right-rim band vertices
+    /// minus that of the left-rim ones, about the centroid axis) times their mean distance from
+    /// that axis. Positive while the aperture is open, negative once the rims have passed each
+    /// other (`crossed`). Unlike `min_gap_a` it falls while the rims slide past each other
+    /// (the gap between them grows then, as one goes under the other), so it tells an aperture
+    /// closing by overlap from one opening again. None if a side has no band vertex; absent in
+    /// descriptor files from before it existed.
+    #[serde(default)]
+    pub opening_a: Option<f64>,
     /// The closest pair (left vertex, right vertex).
     pub closest: Option<[u32; 2]>,
     /// The rims have passed through each other in the band: the mean azimuth (about the

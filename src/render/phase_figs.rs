@@ -531,6 +531,7 @@ mod tests {
             min_volume_regime: None,
             min_volume_gap_a: None,
             min_volume_mirror: None,
+            min_volume_opening_a: None,
         }
     }
 
