@@ -56,6 +56,7 @@ const NULLABLE: &[&str] = &[
     "mixed_min",
     "mixed_max",
     "min_gap_a",
+    "opening_a",
     "closest",
     "aperture",
 ];

@@ -1245,6 +1245,13 @@ pub fn write_result_file(path: &Path, r: &PointResult) -> Result<()> {
             "symmetry_breaking_dv",
             "min_volume_dv",
             "min_volume_stop",
+            // Inside `min_volume_end`: no rule reason (the search's own limits ended it), an
+            // aperture without band vertices, no exine edge.
+            "condition",
+            "gap_a",
+            "opening_a",
+            "exine_strain_min",
+            "exine_strain_max",
         ],
     )?;
     rundir::write_atomic(path, &bytes)
@@ -2050,6 +2057,20 @@ symmetric = false
             S::MinStep | S::MaxDv => assert!(m.condition.is_none()),
             S::SweepFailed => panic!("the answer converged"),
         }
+        // An end without a rule reason or band vertices (a search ended by its limits) is
+        // written too, with nulls where the values are absent.
+        let mut bare = r.clone();
+        let e = bare.min_volume_end.as_mut().unwrap();
+        e.condition = None;
+        e.gap_a = vec![None];
+        e.opening_a = vec![None];
+        e.exine_strain_min = None;
+        e.exine_strain_max = None;
+        let bare_path = dir.join("bare.json");
+        write_result_file(&bare_path, &bare).unwrap();
+        let back: PointResult =
+            serde_json::from_str(&std::fs::read_to_string(&bare_path).unwrap()).unwrap();
+        assert_eq!(back.min_volume_end, bare.min_volume_end);
         let rows = read_csv(&dir.join("phase_mv.csv")).unwrap();
         assert_eq!(rows[0].min_volume_regime, Some(m.regime));
         assert_eq!(rows[0].fig4_regime(), m.regime);
