@@ -1467,6 +1467,7 @@ const ROW_NULLABLE: &[&str] = &[
     "min_volume_gap_a",
     "min_volume_mirror",
     "min_volume_opening_a",
+    "min_volume_closed",
 ];
 
 /// One row of `<scene>.csv`.
@@ -1521,6 +1522,11 @@ pub struct Row {
     /// Widest azimuthal rim opening (over a; negative: crossed) at the minimum-volume end.
     #[serde(default)]
     pub min_volume_opening_a: Option<f64>,
+    /// Every aperture closed (rims within 1 a or crossed) at the minimum-volume end, whatever
+    /// the regime: a monocolpate colpus that shuts by one rim sliding under the other breaks
+    /// the mirror symmetry and is classified asymmetric, yet it is closed.
+    #[serde(default)]
+    pub min_volume_closed: Option<bool>,
 }
 
 impl Row {
@@ -1576,6 +1582,10 @@ impl From<&PointResult> for Row {
                 w.is_finite().then_some(w)
             }),
             min_volume_mirror: r.min_volume_end.as_ref().map(|m| m.mirror),
+            min_volume_closed: r
+                .min_volume_end
+                .as_ref()
+                .map(|m| m.n_closed == m.gap_a.len() && m.n_closed > 0),
             min_volume_opening_a: r.min_volume_end.as_ref().and_then(|m| {
                 let w = m
                     .opening_a

@@ -383,6 +383,18 @@ impl Draw for RegimeMap {
                                 regime_color(r.fig4_regime()).filled(),
                             ))
                             .map_err(drawing_error("regime cell"))?;
+                        if r.min_volume_closed == Some(true) && r.fig4_regime() != Regime::Closed {
+                            // Closed at the minimum-volume end, but not regularly (overlap).
+                            panel
+                                .draw(&Rectangle::new(
+                                    [
+                                        (x0 + cw / 3, y0 + chh / 3),
+                                        (x0 + 2 * cw / 3, y0 + 2 * chh / 3),
+                                    ],
+                                    regime_color(Regime::Closed).filled(),
+                                ))
+                                .map_err(drawing_error("closed inset"))?;
+                        }
                         if !r.converged {
                             panel
                                 .draw(&PathElement::new(
@@ -424,7 +436,14 @@ impl Draw for RegimeMap {
                 Pos::new(HPos::Left, VPos::Bottom),
             )?;
         }
-        draw_legend(&legend, (60, 4))
+        draw_legend(&legend, (60, 4))?;
+        text(
+            &legend,
+            "inset square: apertures closed at the minimum-volume end, not regularly",
+            (560, 39),
+            11,
+            Pos::new(HPos::Left, VPos::Top),
+        )
     }
 }
 
@@ -532,6 +551,7 @@ mod tests {
             min_volume_gap_a: None,
             min_volume_mirror: None,
             min_volume_opening_a: None,
+            min_volume_closed: None,
         }
     }
 
