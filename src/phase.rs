@@ -608,14 +608,13 @@ impl ClosureWatch {
         if c.all_closed {
             return Verdict::Stop(format!("all {} apertures closed", c.n_closed));
         }
-        let widest = c
-            .apertures
-            .iter()
-            .filter(|a| !a.closed)
-            .filter_map(|a| a.opening_a)
-            .fold(f64::NAN, f64::max);
-        if widest.is_finite() {
-            self.widest.push(widest);
+        if let Some(w) = widest(
+            c.apertures
+                .iter()
+                .filter(|a| !a.closed)
+                .filter_map(|a| a.opening_a),
+        ) {
+            self.widest.push(w);
         }
         let w = &self.widest;
         if w.len() > REOPEN_STEPS {
@@ -632,6 +631,15 @@ impl ClosureWatch {
         }
         Verdict::Continue
     }
+}
+
+/// The widest of a set of per-aperture measures (rim gaps or openings, in a): the largest
+/// finite value, `None` when there is none (every aperture closed or unmeasured).
+fn widest(values: impl IntoIterator<Item = f64>) -> Option<f64> {
+    values
+        .into_iter()
+        .filter(|v| v.is_finite())
+        .reduce(f64::max)
 }
 
 /// Stamp of a point: a hash of the context, (f, gamma) and the package version (hex).
@@ -1577,23 +1585,19 @@ impl From<&PointResult> for Row {
             barrier_faces: r.barrier_faces,
             e_neighbour: e(&|n| branch_kind(n) == "neighbour"),
             min_volume_regime: r.min_volume_end.as_ref().map(|m| m.regime),
-            min_volume_gap_a: r.min_volume_end.as_ref().and_then(|m| {
-                let w = m.gap_a.iter().flatten().fold(f64::NAN, |a, &b| a.max(b));
-                w.is_finite().then_some(w)
-            }),
+            min_volume_gap_a: r
+                .min_volume_end
+                .as_ref()
+                .and_then(|m| widest(m.gap_a.iter().flatten().copied())),
             min_volume_mirror: r.min_volume_end.as_ref().map(|m| m.mirror),
             min_volume_closed: r
                 .min_volume_end
                 .as_ref()
                 .map(|m| m.n_closed == m.gap_a.len() && m.n_closed > 0),
-            min_volume_opening_a: r.min_volume_end.as_ref().and_then(|m| {
-                let w = m
-                    .opening_a
-                    .iter()
-                    .flatten()
-                    .fold(f64::NAN, |a, &b| a.max(b));
-                w.is_finite().then_some(w)
-            }),
+            min_volume_opening_a: r
+                .min_volume_end
+                .as_ref()
+                .and_then(|m| widest(m.opening_a.iter().flatten().copied())),
         }
     }
 }
@@ -1952,6 +1956,16 @@ gamma = [1000, 7000]
             "{}",
             plan(&no_contact)
         );
+    }
+
+    /// The widest measure keeps signed values (a crossed rim is negative), skips NaN and
+    /// infinities, and is absent when nothing is measured.
+    #[test]
+    fn the_widest_measure_is_the_largest_finite_one() {
+        assert_eq!(widest([-0.4, -2.0]), Some(-0.4));
+        assert_eq!(widest([f64::NAN, 3.5, f64::INFINITY, 1.0]), Some(3.5));
+        assert_eq!(widest([f64::NAN]), None);
+        assert_eq!(widest(std::iter::empty()), None);
     }
 
     /// The closure rule on descriptors of the rest sphere (n = 1, coarse) with its opening and
