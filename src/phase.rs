@@ -31,7 +31,8 @@
 //! `<data>/<scene>/<point>/point.json` per grid point (with its stamp: a point whose stamp is
 //! unchanged is not recomputed, so a killed sweep restarts where it stopped), its answer's shape
 //! `answer.ply` (not committed; the refinement's seeds), the
-//! smallest-f points' seed shapes `seed.ply` (not committed: recomputed when needed), and, once
+//! smallest-f points' seed shapes `seed.ply` (not committed: where a larger-f point needs one
+//! that is gone, only the forward sweep to `symmetric_from` is redone, [`Sweep::seed`]), and, once
 //! every point is done, `<data>/<scene>.csv` (one row per point), `<data>/<scene>_sections.csv`
 //! (the equatorial cross-section of every answer, for the figures) and `<data>/<scene>.json`
 //! (provenance: scene, git revision, mesh, wall times).
@@ -715,6 +716,27 @@ impl<'a> Sweep<'a> {
         }
     }
 
+    /// The forward sweep from the rest shape to `to` (every step's shape kept). Each step
+    /// depends only on the steps before it, so a shorter sweep is the prefix of a longer one.
+    fn forward(&self, model: &Model, to: f64) -> Result<Pathway> {
+        let o = self.options(volumes(0.0, to, self.ctx.dv_step), vec![]);
+        pathway::run(model, self.rest.flat(), &o, true, |_, _, _| {})
+    }
+
+    /// The seed shape a point hands to the larger-f points at its gamma (the forward shape at
+    /// `symmetric_from`, as [`Sweep::solve`] returns it in [`Solved::seed`]), computed by the
+    /// forward sweep up to that volume only: for a point whose result is kept but whose
+    /// `seed.ply` is gone (shapes are not committed), instead of solving the point again.
+    pub fn seed(&self, p: &PointSpec) -> Result<Option<Vec<f64>>> {
+        let s0 = round12(self.ctx.branch.symmetric_from);
+        if s0 > round12(self.ctx.dv + self.ctx.branch.overshoot) {
+            // [`Sweep::solve`]'s forward sweep stops at the overshoot and hands no seed.
+            return Ok(None);
+        }
+        let fwd = self.forward(&self.model(p)?, s0)?;
+        Ok(shape_at(&fwd, s0).cloned())
+    }
+
     /// Solve one point. `seed` is the smallest-f forward shape at `symmetric_from` for the same
     /// gamma (None at the smallest f itself).
     pub fn solve(&self, p: &PointSpec, seed: Option<&[f64]>) -> Result<Solved> {
@@ -729,13 +751,7 @@ impl<'a> Sweep<'a> {
         let s0 = round12(b.symmetric_from);
         // Forward: every step's shape is kept for the C_n series.
         let t = Instant::now();
-        let fwd = pathway::run(
-            &model,
-            self.rest.flat(),
-            &self.options(volumes(0.0, top, h), vec![]),
-            true,
-            |_, _, _| {},
-        )?;
+        let fwd = self.forward(&model, top)?;
         let fwd_seconds = t.elapsed().as_secs_f64();
         let cns: Vec<(pathway::Direction, f64, bool, f64)> = fwd
             .steps
@@ -1419,7 +1435,18 @@ fn solve_points(
             let needs = need_seed(p);
             let reused = match (cached_point, needs) {
                 (true, false) => Some(None),
-                (true, true) => read_seed(&sweep, plan, p).map(Some),
+                (true, true) => Some(match read_seed(&sweep, plan, p) {
+                    Some(x) => Some(x),
+                    None => {
+                        // Done, but its seed shape is gone (shapes are not committed): only
+                        // the forward sweep to the seed volume is redone, not the point.
+                        let s = sweep.seed(p)?;
+                        if let Some(x) = &s {
+                            write_seed(&sweep, plan, p, x)?;
+                        }
+                        s
+                    }
+                }),
                 (false, _) => None,
             };
             let s = match reused {
@@ -1429,7 +1456,6 @@ fn solve_points(
                     seed
                 }
                 None => {
-                    // Not done, or done but its seed shape is gone (shapes are not committed).
                     let s = solve_one(p, None)?;
                     if let Some(x) = &s {
                         write_seed(&sweep, plan, p, x)?;
@@ -2144,6 +2170,31 @@ symmetric_from = 0.1
         let again = run(Path::new("tiny.toml"), &plan, |_, _, _, _| {}).unwrap();
         assert_eq!(again.computed, 0, "resumed: nothing recomputed");
         assert_eq!(read_csv(&again.csv).unwrap().len(), 2);
+
+        // A fresh checkout: the seed point's result is kept but its seed shape is gone, and a
+        // larger-f point needs it. Only the seed is redone (not the seed point), and it is the
+        // same shape: the larger-f point solved from it comes out as before.
+        let seed_ply = dir.join("phase_tiny/f0.1_g1000/seed.ply");
+        let seed_before = std::fs::read(&seed_ply).unwrap();
+        let seed_point = std::fs::read(dir.join("phase_tiny/f0.1_g1000/point.json")).unwrap();
+        let e_before = rows.iter().find(|r| r.f == 0.5).unwrap().energy;
+        std::fs::remove_file(&seed_ply).unwrap();
+        std::fs::remove_dir_all(dir.join("phase_tiny/f0.5_g1000")).unwrap();
+        let fresh = run(Path::new("tiny.toml"), &plan, |_, _, _, _| {}).unwrap();
+        assert_eq!(fresh.computed, 1, "only the larger-f point is solved");
+        assert_eq!(std::fs::read(&seed_ply).unwrap(), seed_before);
+        assert_eq!(
+            std::fs::read(dir.join("phase_tiny/f0.1_g1000/point.json")).unwrap(),
+            seed_point,
+            "the seed point is not rewritten"
+        );
+        let e_after = read_csv(&fresh.csv)
+            .unwrap()
+            .iter()
+            .find(|r| r.f == 0.5)
+            .unwrap()
+            .energy;
+        assert_eq!(e_after, e_before);
 
         // A partial collection: one point gone, its name in the sidecar, the diagram's own CSV
         // untouched, and the partial figure draws the gap.

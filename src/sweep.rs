@@ -24,7 +24,8 @@
 //!   smallest-f points in wave 0 and the others in wave 1 (`submit.sh` submits wave 1 after
 //!   wave 0), and the seed travels in `results/<id>/seed.ply` (binary doubles: exact). A wave-1
 //!   task whose seed point has not run yet computes and records it itself, so the answer never
-//!   depends on the order in which tasks ran, only the cost does.
+//!   depends on the order in which tasks ran, only the cost does. A lost `seed.ply` of a done
+//!   seed point is redone alone (the forward sweep to the seed volume, [`phase::Sweep::seed`]).
 //! - **Threads.** The energy gradient was once summed in one chunk per rayon thread, and on the
 //!   coarse quick meshes a chaotic branch search turned those last bits into different answers
 //!   (quick n = 3: 1 thread against 2 changed all 9 rows). The gradient now uses a fixed number
@@ -868,9 +869,20 @@ impl Run<'_> {
             if !st.seed {
                 return Some(None);
             }
-            // A lost seed.ply counts as not done (the local run recomputes the point too).
             phase::read_seed_file(sweep, &sdir).map(Some)
         };
+        // A done seed point whose seed.ply is gone: only the forward sweep to the seed volume
+        // is redone, as in the local run ([`phase::Sweep::seed`]), not the point.
+        if done(self.dir, sp).is_some_and(|(st, _)| st.seed) && from_disk().is_none() {
+            let x = sweep
+                .seed(&sp.spec())
+                .map_err(|e| format!("the seed of {} ({}): {e}", sp.name, sp.id))?;
+            if let Some(x) = &x {
+                phase::write_seed_file(sweep, &sdir, x)
+                    .map_err(|e| format!("the seed of {} ({}): {e}", sp.name, sp.id))?;
+            }
+            return Ok(x);
+        }
         let failed = |why: Option<String>| {
             format!(
                 "its seed point {} ({}) failed: {}",

@@ -362,6 +362,15 @@ fn tasks_skip_done_points_and_collect_equals_the_local_run() {
         names(3),
         "resubmitted: skipped"
     );
+    // Task 0's seed.ply lost and task 2's result with it: rerunning task 2 redoes only the
+    // seed (the forward sweep to its volume), bit for bit, not task 0's point.
+    let id = |t: usize| plan.points[plan.tasks[t].points[0]].id.clone();
+    let seed_ply = result_dir(&dir, &id(0)).join("seed.ply");
+    let seed_before = std::fs::read(&seed_ply).unwrap();
+    std::fs::remove_file(&seed_ply).unwrap();
+    std::fs::remove_dir_all(result_dir(&dir, &id(2))).unwrap();
+    assert_eq!(run_task(&dir, 2, &no, &|_| {}).unwrap().computed, names(2));
+    assert_eq!(std::fs::read(&seed_ply).unwrap(), seed_before);
     let err = run_task(&dir, 4, &no, &|_| {}).unwrap_err().to_string();
     assert!(err.contains("outside the plan"), "{err}");
 
