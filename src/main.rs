@@ -1144,25 +1144,41 @@ fn refine_phase(
     rounds: usize,
     quiet: bool,
 ) -> Result<()> {
-    let progress = |p: &str, q: &str, b: &pollen::phase::Branch| {
-        if !quiet {
-            eprintln!(
-                "  refine {p} from {q}: E {:.4}{} {} {:.0} s",
-                b.energy,
-                if pollen::phase::admissible(b) {
-                    ""
-                } else {
-                    " (not admissible)"
-                },
-                b.regime,
-                b.seconds
-            );
-        }
+    use pollen::refine::Event;
+    let progress = |e: Event| match e {
+        _ if quiet => {}
+        Event::Answer {
+            point,
+            recovered,
+            seconds,
+        } => eprintln!(
+            "  answer shape of {point} {} in {seconds:.0} s",
+            if recovered {
+                "recomputed"
+            } else {
+                "NOT recovered (it seeds no neighbour)"
+            }
+        ),
+        Event::Solve {
+            point,
+            from,
+            branch: b,
+        } => eprintln!(
+            "  refine {point} from {from}: E {:.4}{} {} {:.0} s",
+            b.energy,
+            if pollen::phase::admissible(b) {
+                ""
+            } else {
+                " (not admissible)"
+            },
+            b.regime,
+            b.seconds
+        ),
     };
     let (rep, collected) = pollen::refine::refine(path, plan, rounds, progress)
         .with_context(|| format!("refining phase scene {}", path.display()))?;
     eprintln!(
-        "refine{}: {} solves in {} rounds, {:.1} s; {} answers lowered{}",
+        "refine{}: {} solves in {} rounds, {:.1} s; {} answers lowered{}{}",
         if rep.cached {
             " (up to date: the refinement of these search results is on disk)"
         } else {
@@ -1172,11 +1188,20 @@ fn refine_phase(
         rep.rounds,
         rep.seconds,
         rep.improved.len(),
+        if rep.recovered.is_empty() {
+            String::new()
+        } else {
+            format!(
+                "; {} lost answer shapes recomputed in {:.1} s",
+                rep.recovered.len(),
+                rep.recover_seconds
+            )
+        },
         if rep.without_answer.is_empty() {
             String::new()
         } else {
             format!(
-                "; {} points have no answer shape to seed from ({})",
+                "; {} converged points have no answer shape to seed from ({})",
                 rep.without_answer.len(),
                 rep.without_answer.join(" ")
             )

@@ -30,8 +30,8 @@
 //! # Files
 //! `<data>/<scene>/<point>/point.json` per grid point (with its stamp: a point whose stamp is
 //! unchanged is not recomputed, so a killed sweep restarts where it stopped), its answer's shape
-//! `answer.ply` (not committed; the refinement's seeds), the
-//! smallest-f points' seed shapes `seed.ply` (not committed: where a larger-f point needs one
+//! `answer.ply` (not committed; the refinement's seeds: where one is gone, only the answer's
+//! own branch is redone, [`Sweep::answer`]), the smallest-f points' seed shapes `seed.ply` (not committed: where a larger-f point needs one
 //! that is gone, only the forward sweep to `symmetric_from` is redone, [`Sweep::seed`]), and, once
 //! every point is done, `<data>/<scene>.csv` (one row per point), `<data>/<scene>_sections.csv`
 //! (the equatorial cross-section of every answer, for the figures) and `<data>/<scene>.json`
@@ -728,13 +728,114 @@ impl<'a> Sweep<'a> {
     /// forward sweep up to that volume only: for a point whose result is kept but whose
     /// `seed.ply` is gone (shapes are not committed), instead of solving the point again.
     pub fn seed(&self, p: &PointSpec) -> Result<Option<Vec<f64>>> {
-        let s0 = round12(self.ctx.branch.symmetric_from);
-        if s0 > round12(self.ctx.dv + self.ctx.branch.overshoot) {
+        let (top, _, s0) = self.search_volumes();
+        if s0 > top {
             // [`Sweep::solve`]'s forward sweep stops at the overshoot and hands no seed.
             return Ok(None);
         }
         let fwd = self.forward(&self.model(p)?, s0)?;
         Ok(shape_at(&fwd, s0).cloned())
+    }
+
+    /// The volumes of the search ([`Sweep::solve`]): the overshoot's top, where the jittered
+    /// restarts start, where the symmetric branch starts (each rounded to 12 decimals).
+    fn search_volumes(&self) -> (f64, f64, f64) {
+        let (dv, b) = (self.ctx.dv, &self.ctx.branch);
+        (
+            round12(dv + b.overshoot),
+            round12(dv - b.jitter_span),
+            round12(b.symmetric_from),
+        )
+    }
+
+    /// The backward branch: from the forward shape `x_top` at the overshoot's top down to the
+    /// diagram's volume.
+    fn backward_run(
+        &self,
+        model: &Model,
+        x_top: &[f64],
+        skipped: &mut Vec<String>,
+    ) -> Option<Pathway> {
+        let (top, _, _) = self.search_volumes();
+        let dv = self.ctx.dv;
+        let o = self.options(volumes(top, dv, self.ctx.dv_step)[1..].to_vec(), vec![dv]);
+        self.branch_run("backward", model, x_top, &o, skipped)
+    }
+
+    /// The jittered restart with seed `sd`: from the forward shape `x_j` at `dv - jitter_span`
+    /// to the diagram's volume, every step's start jittered.
+    fn jitter_run(
+        &self,
+        model: &Model,
+        x_j: &[f64],
+        sd: u64,
+        skipped: &mut Vec<String>,
+    ) -> Option<Pathway> {
+        let (_, j0, _) = self.search_volumes();
+        let dv = self.ctx.dv;
+        let mut o = self.options(volumes(j0, dv, self.ctx.dv_step)[1..].to_vec(), vec![dv]);
+        o.jitter = self.ctx.branch.jitter;
+        o.seed = sd;
+        self.branch_run(&jitter_name(sd), model, x_j, &o, skipped)
+    }
+
+    /// The symmetric branch: from the smallest-f forward shape `seed` at `symmetric_from` (same
+    /// gamma) to the diagram's volume.
+    fn symmetric_run(
+        &self,
+        model: &Model,
+        seed: &[f64],
+        skipped: &mut Vec<String>,
+    ) -> Option<Pathway> {
+        let (_, _, s0) = self.search_volumes();
+        let dv = self.ctx.dv;
+        let o = self.options(volumes(s0, dv, self.ctx.dv_step), vec![dv]);
+        self.branch_run("symmetric", model, seed, &o, skipped)
+    }
+
+    /// The answer shape of a point's search result `r` computed again, for a point whose result
+    /// is kept but whose `answer.ply` is gone (shapes are not committed): only the answer's own
+    /// branch is redone (the forward sweep as far as that branch starts, then the branch), not
+    /// the search, the other branches or the minimum-volume continuation. Every run is
+    /// deterministic, so the shape is the one the search kept; it is returned only if its energy
+    /// is the answer's ([`answer_matches`]), else None, as for an answer whose branch cannot be
+    /// redone alone (`neighbour-*`) or a symmetric answer without its `seed` (the smallest-f
+    /// forward shape at `symmetric_from` for the same gamma, [`Sweep::seed`]).
+    pub fn answer(
+        &self,
+        p: &PointSpec,
+        r: &PointResult,
+        seed: Option<&[f64]>,
+    ) -> Result<Option<Vec<f64>>> {
+        let model = self.model(p)?;
+        let (top, j0, _) = self.search_volumes();
+        let dv = self.ctx.dv;
+        let mut skipped = Vec::new();
+        let first =
+            |path: Option<Pathway>| path.and_then(|p| p.shapes.into_iter().next()).map(|s| s.2);
+        let name = r.branch.as_str();
+        let x = match name {
+            "forward" => shape_at(&self.forward(&model, dv)?, dv).cloned(),
+            "backward" => {
+                let fwd = self.forward(&model, top)?;
+                first(shape_at(&fwd, top).and_then(|x| self.backward_run(&model, x, &mut skipped)))
+            }
+            "symmetric" => first(seed.and_then(|x| self.symmetric_run(&model, x, &mut skipped))),
+            _ => match name
+                .strip_prefix("jitter-")
+                .and_then(|sd| sd.parse::<u64>().ok())
+            {
+                Some(sd) => {
+                    let fwd = self.forward(&model, j0)?;
+                    first(
+                        shape_at(&fwd, j0)
+                            .and_then(|x| self.jitter_run(&model, x, sd, &mut skipped)),
+                    )
+                }
+                None => None,
+            },
+        };
+        Ok(x.filter(|x| answer_matches(&model, x, r)))
     }
 
     /// Solve one point. `seed` is the smallest-f forward shape at `symmetric_from` for the same
@@ -745,10 +846,8 @@ impl<'a> Sweep<'a> {
         let b = &ctx.branch;
         let h = ctx.dv_step;
         let dv = ctx.dv;
-        let top = round12(dv + b.overshoot);
+        let (top, j0, s0) = self.search_volumes();
         let model = self.model(p)?;
-        let j0 = round12(dv - b.jitter_span);
-        let s0 = round12(b.symmetric_from);
         // Forward: every step's shape is kept for the C_n series.
         let t = Instant::now();
         let fwd = self.forward(&model, top)?;
@@ -798,9 +897,7 @@ impl<'a> Sweep<'a> {
         if b.overshoot > 0.0 {
             if let Some(x_top) = shape_at(&fwd, top) {
                 let t = Instant::now();
-                let dvs = volumes(top, dv, h)[1..].to_vec();
-                let o = self.options(dvs, vec![dv]);
-                let back = self.branch_run("backward", &model, x_top, &o, &mut skipped);
+                let back = self.backward_run(&model, x_top, &mut skipped);
                 if let Some((_, _, x)) = back.as_ref().and_then(|b| b.shapes.first()) {
                     let back = back.as_ref().expect("some");
                     let secs = t.elapsed().as_secs_f64();
@@ -813,11 +910,8 @@ impl<'a> Sweep<'a> {
             if let Some(x_j) = shape_at(&fwd, j0) {
                 for &sd in &b.jitter_seeds {
                     let t = Instant::now();
-                    let mut o = self.options(volumes(j0, dv, h)[1..].to_vec(), vec![dv]);
-                    o.jitter = b.jitter;
-                    o.seed = sd;
-                    let name = format!("jitter-{sd}");
-                    let jp = self.branch_run(&name, &model, x_j, &o, &mut skipped);
+                    let name = jitter_name(sd);
+                    let jp = self.jitter_run(&model, x_j, sd, &mut skipped);
                     if let Some((_, _, x)) = jp.as_ref().and_then(|j| j.shapes.first()) {
                         let jp = jp.as_ref().expect("some");
                         let secs = t.elapsed().as_secs_f64();
@@ -838,8 +932,7 @@ impl<'a> Sweep<'a> {
         if b.symmetric && !forward_symmetric {
             if let Some(seed) = seed {
                 let t = Instant::now();
-                let o = self.options(volumes(s0, dv, h), vec![dv]);
-                let sp = self.branch_run("symmetric", &model, seed, &o, &mut skipped);
+                let sp = self.symmetric_run(&model, seed, &mut skipped);
                 if let Some((_, _, x)) = sp.as_ref().and_then(|p| p.shapes.first()) {
                     let secs = t.elapsed().as_secs_f64();
                     let sp = sp.as_ref().expect("some");
@@ -1120,6 +1213,18 @@ pub struct Solved {
     /// The answer's shape (flat coordinates), written as `answer.ply` so that a later pass can
     /// start the neighbouring points from it.
     pub answer: Vec<f64>,
+}
+
+/// Name of the jittered restart with seed `sd`.
+fn jitter_name(sd: u64) -> String {
+    format!("jitter-{sd}")
+}
+
+/// Whether the shape `x` has the answer energy of `r` under `model` (relative 1e-9): the check
+/// that a stored or recomputed answer shape is the one the result describes.
+pub fn answer_matches(model: &Model, x: &[f64], r: &PointResult) -> bool {
+    let e = model.energy(x).total();
+    (e - r.energy).abs() <= 1e-9 * r.energy.abs().max(1.0)
 }
 
 /// The shape a pathway (run with `keep_all`) reached at target `v`.
@@ -2195,6 +2300,49 @@ symmetric_from = 0.1
             .unwrap()
             .energy;
         assert_eq!(e_after, e_before);
+
+        // A lost answer shape is recomputed from its branch alone: every branch of each point,
+        // taken as the answer, comes back with its energy, the kept answer bit for bit as
+        // answer.ply; a wrong energy or a branch that cannot be redone alone gives None.
+        let sweep = Sweep::new(&plan.ctx).unwrap();
+        let seed = read_seed_file(&sweep, &dir.join("phase_tiny/f0.1_g1000"));
+        let mut kinds = std::collections::BTreeSet::new();
+        for p in &plan.points {
+            let r = cached(&plan, p).unwrap();
+            let seed = (p.f != plan.ctx.f_seed)
+                .then_some(seed.as_deref())
+                .flatten();
+            for b in r.branches.iter().filter(|b| b.converged) {
+                let as_answer = PointResult {
+                    branch: b.name.clone(),
+                    energy: b.energy,
+                    ..r.clone()
+                };
+                let x = sweep.answer(p, &as_answer, seed).unwrap();
+                let x = x.unwrap_or_else(|| panic!("{}: {} recomputed", p.name(), b.name));
+                kinds.insert(branch_kind(&b.name).to_string());
+                if b.name == r.branch {
+                    let kept = read_shape_file(&sweep, &point_dir(&plan, p), ANSWER_FILE);
+                    assert_eq!(kept.as_ref(), Some(&x), "{}: the kept answer", p.name());
+                }
+            }
+            let off = PointResult {
+                energy: r.energy * (1.0 + 1e-6),
+                ..r.clone()
+            };
+            assert!(
+                sweep.answer(p, &off, seed).unwrap().is_none(),
+                "energy checked"
+            );
+            let other = PointResult {
+                branch: "neighbour-f9_g9".into(),
+                ..r.clone()
+            };
+            assert!(sweep.answer(p, &other, seed).unwrap().is_none());
+        }
+        for k in ["backward", "forward", "jitter"] {
+            assert!(kinds.contains(k), "{kinds:?}");
+        }
 
         // A partial collection: one point gone, its name in the sidecar, the diagram's own CSV
         // untouched, and the partial figure draws the gap.

@@ -33,10 +33,20 @@
 //! diagram ([`crate::phase::collect_partial`]) uses the refined results only when `refine.json`
 //! matches the current search results, else the search results themselves.
 //!
+//! # Answer shapes
+//! A neighbour solve starts from the source's `answer.ply`, which the sweep writes but git does
+//! not keep (457 kB a point at the paper's resolution). On a fresh checkout the refinement first
+//! recomputes every missing answer of a converged point from its branch alone
+//! ([`Sweep::answer`]: the forward sweep as far as that branch starts, then the branch; not the
+//! other branches or the minimum-volume continuation), checks that it has the recorded energy,
+//! and writes it as `answer.ply`. Only converged answers seed neighbours; a converged point
+//! whose answer could not be recovered is reported (`without_answer`) and seeds none.
+//!
 //! # Limits
-//! Only points with an `answer.ply` (not committed; written by the sweep) and a converged
-//! answer seed their neighbours; points without one are reported. A refined point keeps its
-//! stamp (the grid point is the same); its `seconds` include the refinement's solves.
+//! The stamp of a refinement is the search results it started from, not which answer shapes
+//! were on disk: a refinement recorded with `without_answer` points stays up to date until the
+//! search results change (delete `refine.json` to redo it). A refined point keeps its stamp (the
+//! grid point is the same); its `seconds` include the refinement's solves.
 
 use crate::error::{Error, Result};
 use crate::phase::{
@@ -46,6 +56,24 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
+
+/// What [`refine`] reports while it runs.
+#[derive(Clone, Copy, Debug)]
+pub enum Event<'a> {
+    /// A lost answer shape of `point` was recomputed ([`Sweep::answer`]) in `seconds`;
+    /// `recovered` is false if it could not be (the point then seeds no neighbour).
+    Answer {
+        point: &'a str,
+        recovered: bool,
+        seconds: f64,
+    },
+    /// The neighbour solve of `point` from the answer of `from` ended as `branch`.
+    Solve {
+        point: &'a str,
+        from: &'a str,
+        branch: &'a Branch,
+    },
+}
 
 /// Name of the branch of a point started from the answer of `q`.
 pub fn branch_name(q: &PointSpec) -> String {
@@ -97,9 +125,16 @@ pub struct RefineReport {
     pub solves: usize,
     /// Points whose answer changed: (point, new branch, old E/rho_ex, new E/rho_ex).
     pub improved: Vec<(String, String, f64, f64)>,
-    /// Points done but without a usable answer shape (no `answer.ply`, or one whose energy
-    /// does not match its point.json): they are refined but seed no neighbour.
+    /// Converged points without a usable answer shape (no `answer.ply`, or one whose energy
+    /// does not match its point.json) that could not be recomputed either: they are refined but
+    /// seed no neighbour.
     pub without_answer: Vec<String>,
+    /// Points whose lost answer shape was recomputed ([`Sweep::answer`]) and written.
+    #[serde(default)]
+    pub recovered: Vec<String>,
+    /// Wall time of recomputing the answer shapes (s), part of `seconds`.
+    #[serde(default)]
+    pub recover_seconds: f64,
     /// Wall time of the refinement (s).
     pub seconds: f64,
 }
@@ -112,12 +147,12 @@ struct Tried {
 
 /// Refine the finished points of a diagram with their neighbours' answers (see the module
 /// docs), at most `rounds` rounds, then collect the diagram ([`phase::collect_partial`]).
-/// `progress` gets (point, neighbour, the branch) after every solve.
+/// `progress` gets an [`Event`] after every recomputed answer and every neighbour solve.
 pub fn refine(
     scene_path: &Path,
     plan: &PhasePlan,
     rounds: usize,
-    progress: impl Fn(&str, &str, &Branch) + Sync,
+    progress: impl Fn(Event) + Sync,
 ) -> Result<(RefineReport, phase::PartialReport)> {
     let dirs: Vec<PathBuf> = plan
         .points
@@ -205,7 +240,7 @@ pub fn refine_dirs(
     dirs: &[PathBuf],
     out: &Path,
     rounds: usize,
-    progress: impl Fn(&str, &str, &Branch) + Sync,
+    progress: impl Fn(Event) + Sync,
 ) -> Result<(RefineReport, Vec<Option<PointResult>>)> {
     let start = Instant::now();
     let search: Vec<Option<PointResult>> = points
@@ -229,15 +264,20 @@ pub fn refine_dirs(
     let mut report = RefineReport::default();
     let mut answers: Vec<Option<Vec<f64>>> = Vec::with_capacity(points.len());
     for ((p, r), d) in points.iter().zip(&results).zip(dirs) {
-        let x = match r {
+        answers.push(match r {
             Some(r) => usable_answer(&sweep, d, p, r)?,
             None => None,
-        };
-        if r.is_some() && x.is_none() {
-            report.without_answer.push(p.name());
-        }
-        answers.push(x);
+        });
     }
+    recover_answers(
+        &sweep,
+        points,
+        dirs,
+        &results,
+        &mut answers,
+        &mut report,
+        &progress,
+    )?;
     let nbrs = neighbours(points);
     let mut changed = vec![true; points.len()];
     for _ in 0..rounds {
@@ -282,7 +322,11 @@ pub fn refine_dirs(
                 let solved = sweep.solve_from(&name, &model, x0, r.symmetry_floor, &mut skipped)?;
                 let tried = solved.map(|(mut branch, x)| {
                     branch.seed_energy = results[j].as_ref().map(|q| q.energy);
-                    progress(&p.name(), &points[j].name(), &branch);
+                    progress(Event::Solve {
+                        point: &p.name(),
+                        from: &points[j].name(),
+                        branch: &branch,
+                    });
                     Tried { branch, x }
                 });
                 Ok((i, tried, skipped))
@@ -400,7 +444,7 @@ fn replaces(current: (f64, bool), b: &Branch, tol: f64) -> bool {
 }
 
 /// The point's answer shape if `answer.ply` exists and its energy is the one point.json
-/// records (relative 1e-9; a stale file from another run is not used).
+/// records ([`phase::answer_matches`]; a stale file from another run is not used).
 fn usable_answer(
     sweep: &Sweep,
     dir: &Path,
@@ -410,8 +454,90 @@ fn usable_answer(
     let Some(x) = phase::read_shape_file(sweep, dir, ANSWER_FILE) else {
         return Ok(None);
     };
-    let e = sweep.model(p)?.energy(&x).total();
-    Ok(((e - r.energy).abs() <= 1e-9 * r.energy.abs().max(1.0)).then_some(x))
+    Ok(phase::answer_matches(&sweep.model(p)?, &x, r).then_some(x))
+}
+
+/// Recompute the missing answer shapes of the converged points (see the module docs), in
+/// parallel over points, write each as the point's `answer.ply` and put it in `answers`;
+/// record them in `report` (`recovered`, `without_answer`, `recover_seconds`). A symmetric
+/// answer needs the smallest-f forward shape at the same gamma: the seed point's `seed.ply`,
+/// or that shape computed again ([`Sweep::seed`]; not written, so no two jobs write one file).
+fn recover_answers(
+    sweep: &Sweep,
+    points: &[PointSpec],
+    dirs: &[PathBuf],
+    results: &[Option<PointResult>],
+    answers: &mut [Option<Vec<f64>>],
+    report: &mut RefineReport,
+    progress: &(impl Fn(Event) + Sync),
+) -> Result<()> {
+    let start = Instant::now();
+    let missing: Vec<usize> = (0..points.len())
+        .filter(|&i| answers[i].is_none() && results[i].as_ref().is_some_and(|r| r.converged))
+        .collect();
+    let f_seed = sweep.ctx.f_seed;
+    let seed_point = |i: usize| {
+        (points[i].f != f_seed)
+            .then(|| {
+                (0..points.len())
+                    .find(|&k| points[k].f == f_seed && points[k].gamma == points[i].gamma)
+            })
+            .flatten()
+    };
+    let mut wanted: Vec<usize> = missing
+        .iter()
+        .filter(|&&i| results[i].as_ref().is_some_and(|r| r.branch == "symmetric"))
+        .filter_map(|&i| seed_point(i))
+        .collect();
+    wanted.sort_unstable();
+    wanted.dedup();
+    let seeds: Vec<(usize, Option<Vec<f64>>)> = wanted
+        .par_iter()
+        .with_max_len(1)
+        .map(|&k| {
+            let x = match phase::read_seed_file(sweep, &dirs[k]) {
+                Some(x) => Some(x),
+                None => sweep.seed(&points[k])?,
+            };
+            Ok((k, x))
+        })
+        .collect::<Result<_>>()?;
+    let seed_of = |i: usize| {
+        let k = seed_point(i)?;
+        seeds.iter().find(|s| s.0 == k)?.1.as_deref()
+    };
+    // One rayon job per point: each is a forward sweep of minutes at the paper's resolution.
+    let recovered: Vec<(usize, Option<Vec<f64>>)> = missing
+        .par_iter()
+        .with_max_len(1)
+        .map(|&i| {
+            let t = Instant::now();
+            let r = results[i]
+                .as_ref()
+                .expect("missing answers are of done points");
+            let x = sweep.answer(&points[i], r, seed_of(i))?;
+            if let Some(x) = &x {
+                phase::write_shape_file(sweep, &dirs[i], ANSWER_FILE, x)?;
+            }
+            progress(Event::Answer {
+                point: &points[i].name(),
+                recovered: x.is_some(),
+                seconds: t.elapsed().as_secs_f64(),
+            });
+            Ok((i, x))
+        })
+        .collect::<Result<_>>()?;
+    for (i, x) in recovered {
+        match x {
+            Some(x) => {
+                report.recovered.push(points[i].name());
+                answers[i] = Some(x);
+            }
+            None => report.without_answer.push(points[i].name()),
+        }
+    }
+    report.recover_seconds = start.elapsed().as_secs_f64();
+    Ok(())
 }
 
 #[cfg(test)]
@@ -580,7 +706,11 @@ mod tests {
         assert!(before.iter().all(|r| r.converged), "tiny points converge");
 
         let calls = std::sync::atomic::AtomicUsize::new(0);
-        let (rep, collected) = refine(&scene, &plan, 3, |_, _, _| {
+        let (rep, collected) = refine(&scene, &plan, 3, |e| {
+            assert!(
+                matches!(e, Event::Solve { .. }),
+                "every answer.ply is there: {e:?}"
+            );
             calls.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
         })
         .unwrap();
@@ -632,18 +762,47 @@ mod tests {
         let rows = phase::read_csv(&collected.csv).unwrap();
         assert!(rows.iter().all(|r| r.e_neighbour.is_some()), "{rows:?}");
 
-        let (again, _) = refine(&scene, &plan, 3, |_, _, _| panic!("nothing to solve")).unwrap();
+        let (again, _) = refine(&scene, &plan, 3, |_| panic!("nothing to solve")).unwrap();
         assert!(again.cached, "{again:?}");
+
+        // A fresh checkout: no answer shapes (and no refinement) on disk. The answers are
+        // recomputed bit for bit, and the refinement ends where the first one did.
+        let answer_bytes: Vec<Vec<u8>> = plan
+            .points
+            .iter()
+            .map(|p| std::fs::read(phase::point_dir(&plan, p).join(ANSWER_FILE)).unwrap())
+            .collect();
+        for p in &plan.points {
+            std::fs::remove_file(phase::point_dir(&plan, p).join(ANSWER_FILE)).unwrap();
+        }
+        std::fs::remove_file(plan.out.join(STAMP_FILE)).unwrap();
+        let answers_seen = std::sync::atomic::AtomicUsize::new(0);
+        let (fresh, collected) = refine(&scene, &plan, 3, |e| {
+            if let Event::Answer { recovered, .. } = e {
+                assert!(recovered, "{e:?}");
+                answers_seen.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+            }
+        })
+        .unwrap();
+        assert_eq!(answers_seen.into_inner(), 4);
+        assert_eq!(fresh.recovered.len(), 4, "{fresh:?}");
+        assert!(fresh.without_answer.is_empty() && fresh.recover_seconds > 0.0);
+        for (p, bytes) in plan.points.iter().zip(&answer_bytes) {
+            let now = std::fs::read(phase::point_dir(&plan, p).join(ANSWER_FILE)).unwrap();
+            assert!(now == *bytes, "{}: the same answer shape", p.name());
+        }
+        assert_eq!(rows_without_seconds(&collected.csv), full);
+        assert_eq!((fresh.solves, fresh.rounds), (rep.solves, rep.rounds));
 
         // In pieces: drop the last point, refine the three, then solve it again and refine.
         let last = plan.points.last().unwrap();
         for f in ["point.json", ANSWER_FILE, REFINED_FILE] {
             std::fs::remove_file(phase::point_dir(&plan, last).join(f)).unwrap();
         }
-        let (part, collected) = refine(&scene, &plan, 3, |_, _, _| {}).unwrap();
+        let (part, collected) = refine(&scene, &plan, 3, |_| {}).unwrap();
         assert!(!part.cached && collected.done == 3, "{part:?}");
         phase::run(&scene, &plan, |_, _, _, _| {}).unwrap();
-        let (done, collected) = refine(&scene, &plan, 3, |_, _, _| {}).unwrap();
+        let (done, collected) = refine(&scene, &plan, 3, |_| {}).unwrap();
         assert!(!done.cached, "new search results: refined again");
         assert_eq!(rows_without_seconds(&collected.csv), full);
         std::fs::remove_dir_all(&dir).unwrap();

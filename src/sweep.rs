@@ -1032,7 +1032,7 @@ pub fn collect(dir: &Path) -> Result<CollectReport> {
             &dirs,
             dir,
             plan.refine_rounds,
-            |_, _, _| {},
+            |_| {},
         )?;
         results = refined_results.into_iter().flatten().collect();
         point_seconds += rep.seconds;
