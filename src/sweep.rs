@@ -871,15 +871,16 @@ impl Run<'_> {
             }
             phase::read_seed_file(sweep, &sdir).map(Some)
         };
-        // A done seed point whose seed.ply is gone: only the forward sweep to the seed volume
-        // is redone, as in the local run ([`phase::Sweep::seed`]), not the point.
-        if done(self.dir, sp).is_some_and(|(st, _)| st.seed) && from_disk().is_none() {
-            let x = sweep
-                .seed(&sp.spec())
-                .map_err(|e| format!("the seed of {} ({}): {e}", sp.name, sp.id))?;
+        if done(self.dir, sp).is_some_and(|(st, _)| st.seed) {
+            if let Some(x) = phase::read_seed_file(sweep, &sdir) {
+                return Ok(Some(x));
+            }
+            // A done seed point whose seed.ply is gone: only the forward sweep to the seed
+            // volume is redone, as in the local run ([`phase::Sweep::seed`]), not the point.
+            let why = |e: crate::error::Error| format!("the seed of {} ({}): {e}", sp.name, sp.id);
+            let x = sweep.seed(&sp.spec()).map_err(why)?;
             if let Some(x) = &x {
-                phase::write_seed_file(sweep, &sdir, x)
-                    .map_err(|e| format!("the seed of {} ({}): {e}", sp.name, sp.id))?;
+                phase::write_seed_file(sweep, &sdir, x).map_err(why)?;
             }
             return Ok(x);
         }
