@@ -844,7 +844,6 @@ impl<'a> Sweep<'a> {
         let start = Instant::now();
         let ctx = self.ctx;
         let b = &ctx.branch;
-        let h = ctx.dv_step;
         let dv = ctx.dv;
         let (top, j0, s0) = self.search_volumes();
         let model = self.model(p)?;
@@ -951,36 +950,12 @@ impl<'a> Sweep<'a> {
         // The answer: lowest converged energy (lowest kkt if none converged).
         let best = choose(&branches);
         // Minimum achievable volume: from the answer, on past the diagram's volume.
-        let (mut min_volume_dv, mut min_volume_stop, mut min_volume_end) = (None, None, None);
-        if ctx.min_volume && admissible(&branches[best]) {
-            let mut o = self.options(vec![dv], vec![]);
-            o.to_min_volume = Some(pathway::MinVolumeOptions {
-                step: h,
-                ..Default::default()
-            });
-            let mut watch = ClosureWatch::default();
-            let run = pathway::run_until(
-                &model,
-                &candidates[best].x,
-                &o,
-                false,
-                |_, _, _| {},
-                |v, x| {
-                    let d = analyze::describe(&self.analyzer, &format!("min-volume {v}"), x)?;
-                    Ok(watch.verdict(&d))
-                },
-            );
-            match run {
-                Ok(path) => {
-                    if let Some(r) = &path.min_volume {
-                        min_volume_dv = Some(r.dv_min);
-                        min_volume_stop = Some(format!("{:?}", r.stopped_by));
-                        min_volume_end = self.min_volume_end(&model, &path, r, floor)?;
-                    }
-                }
-                Err(e) => skipped.push(format!("min-volume: {e}")),
-            }
-        }
+        let (min_volume_dv, min_volume_stop, min_volume_end) =
+            if ctx.min_volume && admissible(&branches[best]) {
+                self.min_volume(&model, &candidates[best].x, floor, &mut skipped)?
+            } else {
+                (None, None, None)
+            };
         let x_best = candidates[best].x.clone();
         // The answer fields are filled in by `set_answer` below.
         let mut result = PointResult {
@@ -1080,6 +1055,52 @@ impl<'a> Sweep<'a> {
             })
             .collect();
         Ok(())
+    }
+
+    /// The continuation from the answer shape `x` past the diagram's volume towards the
+    /// minimum achievable volume (scene `min_volume`, in steps of `dv_step`, ended by
+    /// [`MIN_VOLUME_RULE`]): the volume it reached, what stopped it, and its end shape read like
+    /// an answer against the noise floor `floor`. All None if it could not run (the reason goes
+    /// to `skipped`). Used by [`Sweep::solve`] and by [`crate::refine`] for an answer it changed.
+    #[allow(clippy::type_complexity)]
+    pub fn min_volume(
+        &self,
+        model: &Model,
+        x: &[f64],
+        floor: f64,
+        skipped: &mut Vec<String>,
+    ) -> Result<(Option<f64>, Option<String>, Option<MinVolumeEnd>)> {
+        let mut o = self.options(vec![self.ctx.dv], vec![]);
+        o.to_min_volume = Some(pathway::MinVolumeOptions {
+            step: self.ctx.dv_step,
+            ..Default::default()
+        });
+        let mut watch = ClosureWatch::default();
+        let run = pathway::run_until(
+            model,
+            x,
+            &o,
+            false,
+            |_, _, _| {},
+            |v, x| {
+                let d = analyze::describe(&self.analyzer, &format!("min-volume {v}"), x)?;
+                Ok(watch.verdict(&d))
+            },
+        );
+        match run {
+            Ok(path) => match &path.min_volume {
+                Some(r) => Ok((
+                    Some(r.dv_min),
+                    Some(format!("{:?}", r.stopped_by)),
+                    self.min_volume_end(model, &path, r, floor)?,
+                )),
+                None => Ok((None, None, None)),
+            },
+            Err(e) => {
+                skipped.push(format!("min-volume: {e}"));
+                Ok((None, None, None))
+            }
+        }
     }
 
     /// Read the end shape of a minimum-volume search (None if the search kept no shape).

@@ -42,6 +42,12 @@
 //! and writes it as `answer.ply`. Only converged answers seed neighbours; a converged point
 //! whose answer could not be recovered is reported (`without_answer`) and seeds none.
 //!
+//! # Minimum volume
+//! In a scene that follows each point past the diagram's volume (`min_volume`, n = 1), a row's
+//! minimum-volume end belongs to its answer: for every answer the refinement changed, the
+//! continuation is run again from the new answer once the rounds are done
+//! ([`Sweep::min_volume`]; `continued` in the report).
+//!
 //! # Limits
 //! The stamp of a refinement is the search results it started from, not which answer shapes
 //! were on disk: a refinement recorded with `without_answer` points stays up to date until the
@@ -135,6 +141,10 @@ pub struct RefineReport {
     /// Wall time of recomputing the answer shapes (s), part of `seconds`.
     #[serde(default)]
     pub recover_seconds: f64,
+    /// Points whose changed answer was continued to the minimum volume again (scenes with
+    /// `min_volume`; see the module docs).
+    #[serde(default)]
+    pub continued: Vec<String>,
     /// Wall time of the refinement (s).
     pub seconds: f64,
 }
@@ -280,6 +290,7 @@ pub fn refine_dirs(
     )?;
     let nbrs = neighbours(points);
     let mut changed = vec![true; points.len()];
+    let mut adopted = vec![false; points.len()];
     for _ in 0..rounds {
         // The pairs to try: P done, Q with an admissible answer that changed last round (every
         // answer counts as changed in round 1; a change is a lower energy or a first converged
@@ -358,11 +369,22 @@ pub fn refine_dirs(
                         .push((p.name(), r.branch.clone(), old_energy, r.energy));
                     answers[i] = Some(x);
                     next[i] = true;
+                    adopted[i] = true;
                 }
                 None => phase::recount(r, tol),
             }
         }
         changed = next;
+    }
+    if ctx.min_volume {
+        continue_changed(
+            &sweep,
+            points,
+            &mut results,
+            &answers,
+            &adopted,
+            &mut report,
+        )?;
     }
     report.seconds = start.elapsed().as_secs_f64();
     // Every refined point first, the stamp last: a refinement killed half-way leaves no stamp,
@@ -394,6 +416,44 @@ pub fn refine_dirs(
     let path = out.join(STAMP_FILE);
     crate::rundir::write_atomic(&path, &crate::rundir::json_bytes_finite(&path, &st, &[])?)?;
     Ok((report, results))
+}
+
+/// Continue every answer the refinement changed (`adopted`) past the diagram's volume to the
+/// minimum volume again ([`Sweep::min_volume`], in parallel over points), so that the row's
+/// minimum-volume end is that of its own answer and not of the search's; record the points in
+/// `report.continued` and the time in their `seconds`.
+fn continue_changed(
+    sweep: &Sweep,
+    points: &[PointSpec],
+    results: &mut [Option<PointResult>],
+    answers: &[Option<Vec<f64>>],
+    adopted: &[bool],
+    report: &mut RefineReport,
+) -> Result<()> {
+    let moved: Vec<usize> = (0..points.len()).filter(|&i| adopted[i]).collect();
+    let ends: Vec<_> = moved
+        .par_iter()
+        .with_max_len(1)
+        .map(|&i| {
+            let t = Instant::now();
+            let r = results[i].as_ref().expect("an adopted answer has a result");
+            let x = answers[i].as_ref().expect("an adopted answer has a shape");
+            let mut skipped = Vec::new();
+            let model = sweep.model(&points[i])?;
+            let end = sweep.min_volume(&model, x, r.symmetry_floor, &mut skipped)?;
+            Ok((i, end, skipped, t.elapsed().as_secs_f64()))
+        })
+        .collect::<Result<_>>()?;
+    for (i, (dv, stop, end), skipped, secs) in ends {
+        let r = results[i].as_mut().expect("an adopted answer has a result");
+        r.min_volume_dv = dv;
+        r.min_volume_stop = stop;
+        r.min_volume_end = end;
+        r.skipped.extend(skipped);
+        r.seconds += secs;
+        report.continued.push(points[i].name());
+    }
+    Ok(())
 }
 
 /// Record one round's neighbour branches in `r` and pick the one that replaces the answer,
@@ -647,6 +707,83 @@ mod tests {
         .expect("a valid point result")
     }
 
+    /// With `min_volume`, an answer the refinement changes is continued again from the new
+    /// answer: the refined row's minimum-volume end is the one of its own answer (equal to a
+    /// continuation run by hand from the adopted neighbour solve), the others keep the search's.
+    #[test]
+    fn a_changed_answer_is_continued_to_its_own_minimum_volume() {
+        let dir = std::env::temp_dir().join(format!("pollen-refine-mv-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let scene = dir.join("phase_mv.toml");
+        std::fs::create_dir_all(&dir).unwrap();
+        std::fs::write(
+            &scene,
+            r#"
+name = "phase_mv"
+[mesh]
+r2 = 20.0
+[phase]
+n = 1
+dv = 0.1
+dv_step = 0.05
+min_volume = true
+[grid]
+f = [0.1, 0.5]
+gamma = [1000]
+[branch]
+overshoot = 0.05
+jitter_span = 0.05
+jitter_seeds = [1]
+symmetric_from = 0.05
+"#,
+        )
+        .unwrap();
+        let plan = phase::PhaseScene::read(&scene)
+            .unwrap()
+            .plan(&scene, false, &dir)
+            .unwrap();
+        phase::run(&scene, &plan, |_, _, _, _| {}).unwrap();
+        let (q, p) = (&plan.points[0], &plan.points[1]);
+        let search_q = phase::cached(&plan, q).unwrap();
+        assert!(
+            search_q.converged && search_q.min_volume_end.is_some(),
+            "{search_q:?}"
+        );
+        // Mark p's search answer unconverged: any admissible neighbour branch then replaces it.
+        let mut search_p = phase::cached(&plan, p).unwrap();
+        search_p.converged = false;
+        phase::write_point(&plan, p, &search_p).unwrap();
+
+        let (rep, _) = refine(&scene, &plan, 3, |_| {}).unwrap();
+        assert_eq!(rep.continued, vec![p.name()], "{rep:?}");
+        let refined = read_refined(&phase::point_dir(&plan, p), &search_p.stamp).unwrap();
+        assert_eq!(refined.branch, branch_name(q));
+        // The same continuation by hand: the neighbour solve from q's answer, then on.
+        let sweep = Sweep::new(&plan.ctx).unwrap();
+        let model = sweep.model(p).unwrap();
+        let xq = phase::read_shape_file(&sweep, &phase::point_dir(&plan, q), ANSWER_FILE).unwrap();
+        let floor = search_p.symmetry_floor;
+        let mut skipped = Vec::new();
+        let (b, x) = sweep
+            .solve_from(&branch_name(q), &model, &xq, floor, &mut skipped)
+            .unwrap()
+            .unwrap();
+        assert_eq!(b.energy, refined.energy);
+        let (dv, stop, end) = sweep.min_volume(&model, &x, floor, &mut skipped).unwrap();
+        let (end, got) = (end.unwrap(), refined.min_volume_end.clone().unwrap());
+        assert_eq!(
+            (dv, stop),
+            (refined.min_volume_dv, refined.min_volume_stop.clone())
+        );
+        assert_eq!((end.dv, end.energy), (got.dv, got.energy));
+        assert!(refined.seconds > search_p.seconds);
+        // q's answer did not change (p's unconverged answer seeds nothing): its end is the search's.
+        assert!(read_refined(&phase::point_dir(&plan, q), &search_q.stamp)
+            .is_none_or(|r| r.min_volume_end.map(|e| e.energy)
+                == search_q.min_volume_end.as_ref().map(|e| e.energy)));
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
     #[test]
     fn neighbours_are_the_adjacent_grid_values() {
         let pts = grid(&[0.01, 0.1, 0.02], &[3000.0, 300.0]);
@@ -715,6 +852,7 @@ mod tests {
         })
         .unwrap();
         assert!(!rep.cached && rep.without_answer.is_empty(), "{rep:?}");
+        assert!(rep.continued.is_empty(), "no min_volume in this scene");
         // 2 x 2 grid: 8 directed neighbour pairs in round 1, then only the pairs whose source
         // answer changed.
         assert!(rep.solves >= 8, "{rep:?}");
