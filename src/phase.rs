@@ -950,12 +950,11 @@ impl<'a> Sweep<'a> {
         // The answer: lowest converged energy (lowest kkt if none converged).
         let best = choose(&branches);
         // Minimum achievable volume: from the answer, on past the diagram's volume.
-        let (min_volume_dv, min_volume_stop, min_volume_end) =
-            if ctx.min_volume && admissible(&branches[best]) {
-                self.min_volume(&model, &candidates[best].x, floor, &mut skipped)?
-            } else {
-                (None, None, None)
-            };
+        let mv = if ctx.min_volume && admissible(&branches[best]) {
+            self.min_volume(&model, &candidates[best].x, floor, &mut skipped)?
+        } else {
+            MinVolumeRun::default()
+        };
         let x_best = candidates[best].x.clone();
         // The answer fields are filled in by `set_answer` below.
         let mut result = PointResult {
@@ -982,9 +981,9 @@ impl<'a> Sweep<'a> {
             symmetry_breaking_dv,
             symmetry_floor: floor,
             reached_dv,
-            min_volume_dv,
-            min_volume_stop,
-            min_volume_end,
+            min_volume_dv: mv.dv,
+            min_volume_stop: mv.stop,
+            min_volume_end: mv.end,
             cn: 0.0,
             mirror: 0.0,
             n_closed: 0,
@@ -1060,16 +1059,15 @@ impl<'a> Sweep<'a> {
     /// The continuation from the answer shape `x` past the diagram's volume towards the
     /// minimum achievable volume (scene `min_volume`, in steps of `dv_step`, ended by
     /// [`MIN_VOLUME_RULE`]): the volume it reached, what stopped it, and its end shape read like
-    /// an answer against the noise floor `floor`. All None if it could not run (the reason goes
+    /// an answer against the noise floor `floor`. Empty if it could not run (the reason goes
     /// to `skipped`). Used by [`Sweep::solve`] and by [`crate::refine`] for an answer it changed.
-    #[allow(clippy::type_complexity)]
     pub fn min_volume(
         &self,
         model: &Model,
         x: &[f64],
         floor: f64,
         skipped: &mut Vec<String>,
-    ) -> Result<(Option<f64>, Option<String>, Option<MinVolumeEnd>)> {
+    ) -> Result<MinVolumeRun> {
         let mut o = self.options(vec![self.ctx.dv], vec![]);
         o.to_min_volume = Some(pathway::MinVolumeOptions {
             step: self.ctx.dv_step,
@@ -1089,16 +1087,16 @@ impl<'a> Sweep<'a> {
         );
         match run {
             Ok(path) => match &path.min_volume {
-                Some(r) => Ok((
-                    Some(r.dv_min),
-                    Some(format!("{:?}", r.stopped_by)),
-                    self.min_volume_end(model, &path, r, floor)?,
-                )),
-                None => Ok((None, None, None)),
+                Some(r) => Ok(MinVolumeRun {
+                    dv: Some(r.dv_min),
+                    stop: Some(format!("{:?}", r.stopped_by)),
+                    end: self.min_volume_end(model, &path, r, floor)?,
+                }),
+                None => Ok(MinVolumeRun::default()),
             },
             Err(e) => {
                 skipped.push(format!("min-volume: {e}"));
-                Ok((None, None, None))
+                Ok(MinVolumeRun::default())
             }
         }
     }
@@ -1222,6 +1220,24 @@ impl<'a> Sweep<'a> {
             seconds: c.seconds,
             seed_energy: None,
         }
+    }
+}
+
+/// What [`Sweep::min_volume`] found: the PointResult fields `min_volume_dv`,
+/// `min_volume_stop` and `min_volume_end` (all None where the continuation could not run).
+#[derive(Clone, Debug, Default)]
+pub struct MinVolumeRun {
+    pub dv: Option<f64>,
+    pub stop: Option<String>,
+    pub end: Option<MinVolumeEnd>,
+}
+
+impl MinVolumeRun {
+    /// Put the continuation into the result `r`.
+    pub fn record(self, r: &mut PointResult) {
+        r.min_volume_dv = self.dv;
+        r.min_volume_stop = self.stop;
+        r.min_volume_end = self.end;
     }
 }
 

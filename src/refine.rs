@@ -444,11 +444,9 @@ fn continue_changed(
             Ok((i, end, skipped, t.elapsed().as_secs_f64()))
         })
         .collect::<Result<_>>()?;
-    for (i, (dv, stop, end), skipped, secs) in ends {
+    for (i, end, skipped, secs) in ends {
         let r = results[i].as_mut().expect("an adopted answer has a result");
-        r.min_volume_dv = dv;
-        r.min_volume_stop = stop;
-        r.min_volume_end = end;
+        end.record(r);
         r.skipped.extend(skipped);
         r.seconds += secs;
         report.continued.push(points[i].name());
@@ -769,10 +767,10 @@ symmetric_from = 0.05
             .unwrap()
             .unwrap();
         assert_eq!(b.energy, refined.energy);
-        let (dv, stop, end) = sweep.min_volume(&model, &x, floor, &mut skipped).unwrap();
-        let (end, got) = (end.unwrap(), refined.min_volume_end.clone().unwrap());
+        let run = sweep.min_volume(&model, &x, floor, &mut skipped).unwrap();
+        let (end, got) = (run.end.unwrap(), refined.min_volume_end.clone().unwrap());
         assert_eq!(
-            (dv, stop),
+            (run.dv, run.stop),
             (refined.min_volume_dv, refined.min_volume_stop.clone())
         );
         assert_eq!((end.dv, end.energy), (got.dv, got.energy));
