@@ -8,6 +8,7 @@ use pollen::contact::ContactOptions;
 use pollen::mesh::{ply, sphere, Topology};
 use pollen::model::{Material, Model, Workspace};
 use pollen::pathway::{parse_volumes, MinVolumeOptions, PathwayOptions};
+use pollen::solve::precond::{Cholesky, Ordering, Precision};
 use pollen::solve::{SolverKind, Tolerances};
 use pollen::study::{self, FoldSpec, MeshInput};
 use std::path::PathBuf;
@@ -255,7 +256,8 @@ enum Cmd {
     },
     /// Solver accuracy against run time (writes the CSVs), or with --figure its figure.
     Accuracy(AccuracyArgs),
-    /// Time energy+gradient and Hessian assembly on a mesh.
+    /// Time energy+gradient, Hessian assembly and the preconditioner (analysis, factorization,
+    /// one solve, for each ordering and precision) on a mesh.
     Bench {
         #[arg(long, default_value_t = 592.4)]
         r2: f64,
@@ -1401,12 +1403,53 @@ fn bench(r2: f64, repeats: usize) -> Result<()> {
     let psd = median(5, || {
         model.assemble_hessian(&x, pollen::model::HessianKind::Psd, &mut h)
     });
+    // The preconditioner as Newton uses it: the Gauss-Newton Hessian with a small shift,
+    // analysed with each fill-reducing ordering, factorized in each precision, and one
+    // right-hand side solved (the solutions of both orderings are compared, so that a wrong
+    // ordering shows).
+    h.add_diagonal(1e-3 * h.max_diagonal());
+    let rhs: Vec<f64> = (0..model.dim()).map(|_| rng.range(-1.0, 1.0)).collect();
+    let mut precond = serde_json::Map::new();
+    let auto = Cholesky::new(&h, Precision::Single)?.ordering();
+    precond.insert("auto_chooses".into(), format!("{auto:?}").into());
+    for precision in [Precision::Single, Precision::Double] {
+        let mut reference: Option<Vec<f64>> = None;
+        for ordering in [Ordering::Amd, Ordering::NestedDissection] {
+            let analysis = Instant::now();
+            let mut chol = Cholesky::with_ordering(&h, precision, ordering)?;
+            let analysis = analysis.elapsed().as_secs_f64();
+            let factor = median(5, || chol.factorize(&h).expect("shifted PSD Hessian"));
+            let mut z = rhs.clone();
+            let solve = median(repeats.min(200), || {
+                z.copy_from_slice(&rhs);
+                chol.solve_in_place(&mut z)
+            });
+            let mut entry = serde_json::json!({
+                "analysis_ms": analysis * 1e3, "factor_values": chol.factor_len(),
+                "factorize_ms": factor * 1e3, "solve_ms": solve * 1e3,
+            });
+            match &reference {
+                None => reference = Some(z),
+                Some(zr) => {
+                    let scale = zr.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+                    let diff = z
+                        .iter()
+                        .zip(zr)
+                        .map(|(a, b)| (a - b).abs())
+                        .fold(0.0, f64::max);
+                    entry["max_rel_diff_to_amd"] = (diff / scale).into();
+                }
+            }
+            precond.insert(format!("{ordering:?}_{precision:?}").to_lowercase(), entry);
+        }
+    }
     println!(
         "{}",
         serde_json::json!({
             "vertices": model.n_vertices, "r2": r2, "threads": threads,
             "energy_grad_serial_ms": serial * 1e3, "energy_grad_parallel_ms": parallel * 1e3,
             "hessian_exact_ms": hess * 1e3, "hessian_psd_ms": psd * 1e3,
+            "preconditioner": precond,
         })
     );
     Ok(())

@@ -90,6 +90,12 @@ impl SparseSym {
         }
     }
 
+    /// The vertex graph of the pattern: the vertices coupled to v (v itself included) are
+    /// `nbr[ptr[v]..ptr[v + 1]]`, sorted. Returns `(ptr, nbr)`.
+    pub fn vertex_graph(&self) -> (&[u32], &[u32]) {
+        (&self.vptr, &self.vnbr)
+    }
+
     /// Set every value to zero, keeping the pattern.
     pub fn clear(&mut self) {
         self.values.fill(0.0);

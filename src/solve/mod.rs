@@ -4,6 +4,7 @@ pub mod cg_descent;
 pub mod constrained;
 pub mod lbfgs;
 pub mod newton;
+pub mod ordering;
 pub mod penalty;
 pub mod precond;
 
