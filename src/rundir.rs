@@ -245,6 +245,11 @@ impl Row {
     /// Set the descriptor columns from the analysis of this row's shape.
     pub fn set_descriptors(&mut self, a: &ShapeAnalysis) {
         let d = &a.descriptors;
+        // The sizes of the shape in the rest frame (the analysis turns the shape into it), in
+        // place of those of the solver's raw positions, which may carry a rigid rotation.
+        self.eq_size = d.bbox.eq_size;
+        self.z_size = d.bbox.z_size;
+        self.elongation = d.bbox.elongation;
         self.regime = Some(a.classification.regime);
         self.aperture_length = Some(d.section.aperture_length_scaled);
         self.strain_min = Some(d.strain.min.strain);
@@ -289,7 +294,8 @@ pub fn bbox(x: &[f64]) -> [f64; 3] {
 }
 
 /// Rows of pathway.csv for a computed pathway (`shapes[i]` = positions of step i), without the
-/// descriptor columns (set them with [`Row::set_descriptors`]).
+/// descriptor columns (set them with [`Row::set_descriptors`], which also replaces the sizes
+/// read here off the raw positions by those in the rest frame).
 pub fn rows(model: &Model, path: &Pathway, shapes: &[Vec<f64>]) -> Vec<Row> {
     path.steps
         .iter()

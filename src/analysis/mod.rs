@@ -13,8 +13,11 @@
 //! - The rest sphere is centred at the origin with its poles on z. Aperture identity (which of
 //!   the n apertures a face or vertex belongs to) and everything "near a pole" or "near the
 //!   equator" is decided on REST positions, so it follows material points as the shell folds.
-//! - The deformed shell may drift (the solver need not centre it): every descriptor that needs a
-//!   centre uses the VERTEX CENTROID `c` of the deformed positions (the mean of the vertex
+//! - The deformed shell may drift and turn (the solver fixes neither): it is first turned about
+//!   its vertex centroid into the rest mesh's frame by the best-fitting rotation
+//!   ([`Analyzer::to_rest_frame`]), so that the z axis and the aperture azimuths keep their
+//!   meaning; then every descriptor that needs a centre uses the VERTEX CENTROID `c` of the
+//!   deformed positions (the mean of the vertex
 //!   positions). It always lies inside the convex hull of the shape, so rays cast from it start
 //!   inside the bounding box. The "equatorial plane" is `z = c_z` and the symmetry axis is the
 //!   line through `c` parallel to z. The bounding box uses the fixed x, y, z axes (as the SI of
@@ -632,6 +635,8 @@ pub struct Analyzer {
     pub(crate) aperture_length_scaled_rest: f64,
     /// Sorted neighbours of each vertex (for the ring distance of intersecting faces).
     pub(crate) neighbors: Vec<Vec<u32>>,
+    /// Rest positions relative to their centroid (the frame shapes are turned into).
+    pub(crate) rest_centered: Vec<[f64; 3]>,
 }
 
 impl Analyzer {
@@ -809,6 +814,10 @@ impl Analyzer {
                     n
                 })
                 .collect(),
+            rest_centered: {
+                let c = centroid(x);
+                x.iter().map(|&p| mesh::sub(p, c)).collect()
+            },
         };
         let c = centroid(x);
         let rest_section = section::plane_section(&an, x, c);
@@ -838,9 +847,38 @@ impl Analyzer {
         self.opts.n_phi_min.div_ceil(n) * n
     }
 
+    /// `x` turned about its vertex centroid by the rotation that best fits it to the rest mesh
+    /// (the proper rotation R minimising sum_i |R (x_i - c) - (X_i - C)|^2 over corresponding
+    /// vertices, from the SVD of their 3 x 3 covariance; Kabsch's method), centroid kept.
+    /// The energy and the volume do not see a rigid rotation, so the solver may leave one in a
+    /// shape (a jittered restart turned a shell by 10.6 degrees at 592.4, the same shape to 3e-9
+    /// otherwise); every frame-dependent descriptor (bounding box, sections, symmetry about the
+    /// z axis) is measured in this fixed frame instead. The identity when the fit is degenerate.
+    pub fn to_rest_frame(&self, x: &[[f64; 3]]) -> Vec<[f64; 3]> {
+        let c = centroid(x);
+        let mut h = nalgebra::Matrix3::<f64>::zeros();
+        for (p, q) in x.iter().zip(&self.rest_centered) {
+            let d = mesh::sub(*p, c);
+            for i in 0..3 {
+                for j in 0..3 {
+                    h[(i, j)] += d[i] * q[j];
+                }
+            }
+        }
+        let rotation = best_rotation(h).unwrap_or_else(nalgebra::Matrix3::identity);
+        x.iter()
+            .map(|&p| {
+                let d = nalgebra::Vector3::from(mesh::sub(p, c));
+                let r = rotation * d;
+                mesh::add(c, [r[0], r[1], r[2]])
+            })
+            .collect()
+    }
+
     /// All descriptors of the shape with vertex positions `x` (same vertex order as the rest
-    /// mesh). Errors on a length mismatch or a non-finite coordinate; any other input (collapsed
-    /// or inverted triangles, self-intersections) gives finite numbers.
+    /// mesh), measured in the rest frame ([`Analyzer::to_rest_frame`]). Errors on a length
+    /// mismatch or a non-finite coordinate; any other input (collapsed or inverted triangles,
+    /// self-intersections) gives finite numbers.
     pub fn describe(&self, x: &[[f64; 3]]) -> Result<Descriptors> {
         let nv = self.vertex_region.len();
         if x.len() != nv {
@@ -855,6 +893,8 @@ impl Analyzer {
                 x[i]
             )));
         }
+        let turned = self.to_rest_frame(x);
+        let x = &turned[..];
         let c = centroid(x);
         let bbox = bounding_box(x, self.r0);
         let volume: f64 = self
@@ -974,6 +1014,21 @@ fn labels(rest: &Mesh) -> (Vec<Region>, Vec<Region>) {
             .collect()
     };
     (face_region, vertex_region)
+}
+
+/// The proper rotation R with R d_i closest to q_i in least squares (it maximises tr(R h)),
+/// for the covariance `h = sum_i d_i q_i^T`: R = V diag(1, 1, s) U^T from h = U S V^T, with
+/// s = sign det(V U^T) so that R is no reflection. None if the SVD fails or `h` is not finite.
+fn best_rotation(h: nalgebra::Matrix3<f64>) -> Option<nalgebra::Matrix3<f64>> {
+    if !h.iter().all(|v| v.is_finite()) || h.norm() == 0.0 {
+        return None;
+    }
+    let svd = h.try_svd(true, true, f64::EPSILON, 0)?;
+    let (u, v_t) = (svd.u?, svd.v_t?);
+    let v = v_t.transpose();
+    let s = (v * u.transpose()).determinant().signum();
+    let d = nalgebra::Matrix3::from_diagonal(&nalgebra::Vector3::new(1.0, 1.0, s));
+    Some(v * d * u.transpose())
 }
 
 /// Mean of the positions.

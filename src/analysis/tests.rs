@@ -846,3 +846,70 @@ fn timing_at_paper_resolution() {
     assert!(small < full / 20);
     assert!(per < 1.0, "{per} s");
 }
+
+#[test]
+fn a_rigidly_turned_shape_is_described_as_the_shape_itself() {
+    // A rigid rotation costs no energy, so a solver may hand back a folded shell turned by
+    // several degrees (a jittered restart did, by 10.6 degrees); the descriptors must not see it.
+    let l = tricolpate();
+    let c = case(irregular(4, 1.0, 0.25, 13), l);
+    let margin = 1.5 * c.an.a();
+    // Folded and stretched along z, so that a tilt shows in the bounding box.
+    let folded = |p| {
+        let q = fold(p, 1.0, &l, margin, 0.7, 0.3, &[0, 1, 2]);
+        [q[0], q[1], 1.3 * q[2]]
+    };
+    let straight = c.describe(folded);
+    let axis = scale([0.87, -0.49, 0.01], 1.0 / norm([0.87, -0.49, 0.01]));
+    let turned = c.describe(|p| {
+        add(
+            rotate(folded(p), axis, 10.6_f64.to_radians()),
+            [0.2, -0.1, 0.3],
+        )
+    });
+    for (name, a, b) in [
+        ("u_x", straight.bbox.u_x, turned.bbox.u_x),
+        ("u_y", straight.bbox.u_y, turned.bbox.u_y),
+        ("u_z", straight.bbox.u_z, turned.bbox.u_z),
+        (
+            "section length",
+            straight.section.length,
+            turned.section.length,
+        ),
+        (
+            "aperture length",
+            straight.section.aperture_length_scaled,
+            turned.section.aperture_length_scaled,
+        ),
+        ("cn", straight.symmetry.cn, turned.symmetry.cn),
+        ("mirror", straight.symmetry.mirror, turned.symmetry.mirror),
+        (
+            "band points",
+            straight.band.points.len() as f64,
+            turned.band.points.len() as f64,
+        ),
+    ] {
+        assert!(
+            (a - b).abs() <= 1e-9 * a.abs().max(1e-3),
+            "{name}: {a} turned {b}"
+        );
+    }
+    let floor = c.an.describe(&c.mesh.positions).unwrap().symmetry.cn;
+    assert_eq!(classify(&straight, floor), classify(&turned, floor));
+    // The frame is the rest mesh's: the turned shape comes back onto the straight one (each
+    // keeps its own centroid, so they are compared about their centroids).
+    let back =
+        c.an.to_rest_frame(&c.deform(|p| rotate(folded(p), axis, 0.3)));
+    let direct = c.an.to_rest_frame(&c.deform(folded));
+    let (cb, cd) = (centroid(&back), centroid(&direct));
+    let worst = back
+        .iter()
+        .zip(&direct)
+        .map(|(p, q)| norm(sub(sub(*p, cb), sub(*q, cd))))
+        .fold(0.0, f64::max);
+    assert!(worst < 1e-12, "turned back to within {worst}");
+    // Without the fit the tilt would move the measures: the test has teeth.
+    let tilted: Vec<[f64; 3]> = c.deform(|p| rotate(folded(p), axis, 10.6_f64.to_radians()));
+    let raw = bounding_box(&tilted, c.an.r0());
+    assert!((raw.u_z - straight.bbox.u_z).abs() > 1e-3 * straight.bbox.u_z);
+}

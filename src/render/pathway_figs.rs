@@ -1196,8 +1196,8 @@ pub(crate) mod tests {
     }
 
     /// Write a run directory as `fold` does, with synthetic shapes at `steps` (dv, converged):
-    /// run.json, rest.ply, pathway.csv (rows computed from the shapes, the energy a made-up
-    /// smooth function) and shapes/forward_<dv>.ply for every step. `softness` scales how far
+    /// run.json, rest.ply, pathway.csv (rows computed from the shapes in the rest frame, the
+    /// energy a made-up smooth function) and shapes/forward_<dv>.ply for every step. `softness` scales how far
     /// the apertures fold in. No solver is involved.
     pub(crate) fn synthetic_run(
         dir: &Path,
@@ -1220,6 +1220,9 @@ pub(crate) mod tests {
         )
         .expect("rest mesh");
         let model = Model::new(&rest, &topo, material).expect("model");
+        // Rows carry the sizes in the rest frame, as `rundir::write` records them.
+        let layout = crate::analysis::ApertureLayout::colpi(3, 1.0 / 3.0).expect("layout");
+        let analyzer = crate::analysis::Analyzer::new(&rest, &topo, layout).expect("analyzer");
         std::fs::create_dir_all(dir.join("shapes")).expect("shapes dir");
         ply::write(
             &dir.join("rest.ply"),
@@ -1235,8 +1238,8 @@ pub(crate) mod tests {
             let x = synthetic_shape(&rest, phi_c, depth, shrink, stretch);
             let mut shape = rest.clone();
             shape.positions = x;
-            let flat = shape.flat().to_vec();
-            let [ux, uy, uz] = rundir::bbox(&flat);
+            let [ux, uy, uz] =
+                rundir::bbox(analyzer.to_rest_frame(&shape.positions).as_flattened());
             ply::write(
                 &dir.join("shapes")
                     .join(format!("forward_{}.ply", dv_label(dv))),
