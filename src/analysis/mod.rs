@@ -851,9 +851,10 @@ impl Analyzer {
     /// (the proper rotation R minimising sum_i |R (x_i - c) - (X_i - C)|^2 over corresponding
     /// vertices, from the SVD of their 3 x 3 covariance; Kabsch's method), centroid kept.
     /// The energy and the volume do not see a rigid rotation, so the solver may leave one in a
-    /// shape (a jittered restart turned a shell by 10.6 degrees at 592.4, the same shape to 3e-9
-    /// otherwise); every frame-dependent descriptor (bounding box, sections, symmetry about the
-    /// z axis) is measured in this fixed frame instead. The identity when the fit is degenerate.
+    /// shape (at 592.4 an n = 1 answer sat 3.7 degrees off the rest frame, a jittered answer of
+    /// the same point 6.9 degrees, equal to it to 3.5e-9 R0 RMS otherwise); every
+    /// frame-dependent descriptor (bounding box, sections, symmetry about the z axis) is
+    /// measured in this fixed frame instead. The identity when the fit is degenerate.
     pub fn to_rest_frame(&self, x: &[[f64; 3]]) -> Vec<[f64; 3]> {
         let c = centroid(x);
         let mut h = nalgebra::Matrix3::<f64>::zeros();

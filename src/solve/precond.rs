@@ -291,23 +291,28 @@ mod tests {
     use crate::model::testutil::{perturbed, sphere_with_topology};
     use crate::model::{HessianKind, Material, Model};
 
-    #[test]
-    fn cholesky_solves_the_shifted_psd_hessian() {
-        let (m, t) = sphere_with_topology(2);
-        let model = Model::new(
-            &m,
-            &t,
-            Material {
-                gamma: 300.0,
-                f: 0.1,
-            },
-        )
-        .unwrap();
-        let x = perturbed(m.flat(), 0.02, 1);
+    /// The Gauss-Newton Hessian of a test sphere (`levels`, material (gamma, f)) at a shape
+    /// perturbed by 0.02 (seed `seeds.0`), shifted by `shift` times its largest diagonal entry,
+    /// and a right-hand side of unit amplitude (seed `seeds.1`).
+    fn shifted_psd_hessian(
+        levels: usize,
+        (gamma, f): (f64, f64),
+        shift: f64,
+        seeds: (u64, u64),
+    ) -> (SparseSym, Vec<f64>) {
+        let (m, t) = sphere_with_topology(levels);
+        let model = Model::new(&m, &t, Material { gamma, f }).unwrap();
+        let x = perturbed(m.flat(), 0.02, seeds.0);
         let mut h = model.hessian_pattern();
         model.assemble_hessian(&x, HessianKind::Psd, &mut h);
-        h.add_diagonal(1e-3 * h.max_diagonal());
-        let b = perturbed(&vec![0.0; model.dim()], 1.0, 3);
+        h.add_diagonal(shift * h.max_diagonal());
+        let b = perturbed(&vec![0.0; model.dim()], 1.0, seeds.1);
+        (h, b)
+    }
+
+    #[test]
+    fn cholesky_solves_the_shifted_psd_hessian() {
+        let (h, b) = shifted_psd_hessian(2, (300.0, 0.1), 1e-3, (1, 3));
         let bmax = b.iter().fold(0.0f64, |m, v| m.max(v.abs()));
         // Double precision solves to rounding; single precision to its epsilon times the
         // condition number of the shifted matrix (about 1e3 here).
@@ -330,21 +335,7 @@ mod tests {
 
     #[test]
     fn every_ordering_solves_alike_and_auto_keeps_the_smaller_fill() {
-        let (m, t) = sphere_with_topology(3);
-        let model = Model::new(
-            &m,
-            &t,
-            Material {
-                gamma: 3000.0,
-                f: 0.05,
-            },
-        )
-        .unwrap();
-        let x = perturbed(m.flat(), 0.02, 2);
-        let mut h = model.hessian_pattern();
-        model.assemble_hessian(&x, HessianKind::Psd, &mut h);
-        h.add_diagonal(1e-4 * h.max_diagonal());
-        let b = perturbed(&vec![0.0; model.dim()], 1.0, 5);
+        let (h, b) = shifted_psd_hessian(3, (3000.0, 0.05), 1e-4, (2, 5));
         let solve = |ordering| {
             let mut chol = Cholesky::with_ordering(&h, Precision::Double, ordering).unwrap();
             chol.factorize(&h).unwrap();
