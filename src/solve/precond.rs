@@ -19,8 +19,9 @@
 //! vertex graph ([`super::ordering`]), both analysed ([`Ordering::Auto`]). Measured at 592.4
 //! (`pollen bench --r2 592.4`): 9.07 M factor values with nested dissection against 10.68 M
 //! with AMD, factorization 105 ms against 150 ms (f32), one solve 6.1 ms against 7.4 ms; one
-//! n = 1 phase point (`paper/tools/profile_point.toml`) 145 s against 175 s. On meshes of a
-//! few thousand vertices AMD sometimes fills less (then it is kept).
+//! n = 1 phase point (`paper/tools/profile_point.toml`) 145 s against 175 s. Nested
+//! dissection also filled less at every (R0/a)^2 from 30 to 422.3 measured; AMD fills less on
+//! the 258-vertex test sphere (then it is kept).
 //! The solves are memory-bound (about 12 GB/s of factor read per solve), so the fill sets
 //! their cost; it is dominated by the separators, two mesh rows wide because a hinge couples
 //! the tips of its two triangles.
@@ -56,7 +57,7 @@ pub enum Ordering {
     /// vertex blocks kept together.
     NestedDissection,
     /// Both analysed (each a few tens of ms at paper resolution), the one with less fill kept:
-    /// nested dissection wins on the large meshes, AMD on some small ones.
+    /// nested dissection on the study's meshes, AMD on some tiny test meshes.
     Auto,
 }
 
