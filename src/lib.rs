@@ -22,6 +22,7 @@ pub mod pathway;
 pub mod phase;
 pub mod refine;
 pub mod render;
+pub mod reread;
 pub mod rng;
 pub mod rundir;
 pub mod scene;

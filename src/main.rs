@@ -220,6 +220,18 @@ enum Cmd {
         #[arg(long)]
         quiet: bool,
     },
+    /// Re-read a phase diagram's answers with this binary's shape analysis: every done point
+    /// read by an older analysis (`analysis_version` below the current one) gets its answer
+    /// shape (its `answer.ply`, or that branch solved again and checked against the recorded
+    /// energy), its answer fields read again and, in a scene with the minimum-volume search,
+    /// the continuation run again; energies and branches stay as recorded. Then the diagram
+    /// is collected as `phase-collect` does. Resumable; points it cannot re-read are named.
+    PhaseReread {
+        #[command(flatten)]
+        at: PhaseSceneArgs,
+        #[arg(long)]
+        quiet: bool,
+    },
     /// Stability suite: extreme and stiff folds, each checked independently of the solver
     /// (residuals, lowest tangent eigenvalue, NaN-free outputs), and the buckling of the
     /// homogeneous shell against the thin-shell estimate. Writes cases.csv, steps.csv,
@@ -759,6 +771,10 @@ fn run(cli: Cli) -> Result<()> {
             let (sc, plan) = at.plan()?;
             refine_phase(&at.scene, &plan, rounds.unwrap_or(sc.refine.rounds), quiet)?;
         }
+        Cmd::PhaseReread { at, quiet } => {
+            let (_, plan) = at.plan()?;
+            reread_phase(&at.scene, &plan, quiet)?;
+        }
         Cmd::PhaseCollect(at) => {
             let (sc, plan) = at.plan()?;
             let rep = pollen::phase::collect_partial(&at.scene, &plan)?;
@@ -785,6 +801,7 @@ fn run(cli: Cli) -> Result<()> {
                 rep.point_seconds / rep.done as f64,
                 split.join(", ")
             );
+            warn_stale(&rep.stale);
             println!("{}", rep.csv.display());
         }
         Cmd::FigurePhase {
@@ -1130,11 +1147,102 @@ fn run_phase(
         rep.seconds,
         rep.csv.display()
     );
+    warn_stale(&rep.stale);
     if scene.refine.rounds > 0 {
         refine_phase(path, &plan, scene.refine.rounds, quiet)?;
     }
     std::fs::create_dir_all(&plan.out)?;
     pollen::rundir::write_atomic(&done, format!("{}\n", rep.csv.display()).as_bytes())?;
+    Ok(())
+}
+
+/// Say which points of a diagram were read by an older analysis than this binary's.
+fn warn_stale(stale: &[String]) {
+    if !stale.is_empty() {
+        eprintln!(
+            "warning: {} points were read by an older shape analysis than this binary's \
+             (version {}); `pollen phase-reread` brings them up to date: {}",
+            stale.len(),
+            pollen::analysis::VERSION,
+            stale.join(" ")
+        );
+    }
+}
+
+/// Re-read a phase diagram ([`pollen::reread`]), with a line per point and a summary.
+fn reread_phase(
+    path: &std::path::Path,
+    plan: &pollen::phase::PhasePlan,
+    quiet: bool,
+) -> Result<()> {
+    use pollen::reread::Outcome;
+    let describe = |o: &Outcome| match o {
+        Outcome::Reread {
+            regime: (a, b),
+            min_volume_regime: (ma, mb),
+            recomputed,
+        } => {
+            let end = match (ma, mb) {
+                (Some(ma), Some(mb)) => format!(", minimum-volume end {ma} -> {mb}"),
+                (None, None) => String::new(),
+                (ma, mb) => format!(", minimum-volume end {ma:?} -> {mb:?}"),
+            };
+            format!(
+                "{a} -> {b}{end}{}",
+                if *recomputed {
+                    " (answer solved again)"
+                } else {
+                    ""
+                }
+            )
+        }
+        Outcome::Stale(why) => format!("NOT re-read: {why}"),
+    };
+    let progress = |e: pollen::reread::Event| {
+        if !quiet {
+            eprintln!(
+                "  {}: {} in {:.0} s",
+                e.point,
+                describe(e.outcome),
+                e.seconds
+            );
+        }
+    };
+    let rep = pollen::reread::reread(path, plan, progress)
+        .with_context(|| format!("re-reading phase scene {}", path.display()))?;
+    let changed = rep
+        .points
+        .iter()
+        .filter(|(_, o)| match o {
+            Outcome::Reread {
+                regime,
+                min_volume_regime,
+                ..
+            } => regime.0 != regime.1 || min_volume_regime.0 != min_volume_regime.1,
+            Outcome::Stale(_) => false,
+        })
+        .count();
+    let left: Vec<&str> = rep
+        .points
+        .iter()
+        .filter(|(_, o)| matches!(o, Outcome::Stale(_)))
+        .map(|(p, _)| p.as_str())
+        .collect();
+    eprintln!(
+        "re-read {} of {} done points in {:.1} s ({} already current); {} changed regime{}",
+        rep.points.len() - left.len(),
+        rep.done,
+        rep.seconds,
+        rep.current,
+        changed,
+        if left.is_empty() {
+            String::new()
+        } else {
+            format!("; left stale: {}", left.join(" "))
+        }
+    );
+    warn_stale(&rep.collected.stale);
+    println!("{}", rep.collected.csv.display());
     Ok(())
 }
 

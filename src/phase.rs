@@ -468,6 +468,15 @@ pub struct PointResult {
     pub stamp: String,
     pub pollen_version: String,
     pub git_revision: String,
+    /// [`crate::analysis::VERSION`] of the reading of the answer fields (regime, sizes,
+    /// symmetry measures, cross-section, minimum-volume end). The stamp does not cover it: a
+    /// result read by an older analysis stays cached and is brought up to date by
+    /// [`crate::reread`]. Files written before the field read as 1.
+    #[serde(default = "first_analysis_version")]
+    pub analysis_version: u32,
+    /// What a re-read by a newer analysis replaced (absent if the answer was never re-read).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reread: Option<crate::reread::Previous>,
     pub n: usize,
     pub f: f64,
     pub gamma: f64,
@@ -521,6 +530,11 @@ pub struct PointResult {
     /// Branches that could not be started, with the reason.
     pub skipped: Vec<String>,
     pub section: Vec<SectionPath>,
+}
+
+/// The analysis version of a result file written before results recorded it.
+fn first_analysis_version() -> u32 {
+    1
 }
 
 /// The end of a point's minimum-volume search ([`PhaseContext::min_volume`]), the shape the
@@ -807,6 +821,20 @@ impl<'a> Sweep<'a> {
         r: &PointResult,
         seed: Option<&[f64]>,
     ) -> Result<Option<Vec<f64>>> {
+        let x = self.redo_branch(p, r, seed)?;
+        let model = self.model(p)?;
+        Ok(x.filter(|x| answer_matches(&model, x, r)))
+    }
+
+    /// The shape that branch `r.branch` of point `p` reaches at the diagram's volume when
+    /// solved again alone, without checking it against the recorded energy (that is
+    /// [`Sweep::answer`]); None where the branch cannot be redone or did not reach the volume.
+    pub fn redo_branch(
+        &self,
+        p: &PointSpec,
+        r: &PointResult,
+        seed: Option<&[f64]>,
+    ) -> Result<Option<Vec<f64>>> {
         let model = self.model(p)?;
         let (top, j0, _) = self.search_volumes();
         let dv = self.ctx.dv;
@@ -835,7 +863,7 @@ impl<'a> Sweep<'a> {
                 None => None,
             },
         };
-        Ok(x.filter(|x| answer_matches(&model, x, r)))
+        Ok(x)
     }
 
     /// Solve one point. `seed` is the smallest-f forward shape at `symmetric_from` for the same
@@ -961,6 +989,8 @@ impl<'a> Sweep<'a> {
             stamp: stamp(ctx, p),
             pollen_version: env!("CARGO_PKG_VERSION").into(),
             git_revision: rundir::GIT_REV.into(),
+            analysis_version: crate::analysis::VERSION,
+            reread: None,
             n: 0,
             f: p.f,
             gamma: p.gamma,
@@ -1003,9 +1033,10 @@ impl<'a> Sweep<'a> {
         })
     }
 
-    /// Make branch `best` of `r`, with shape `x`, the answer: every answer field of `r`
-    /// (regime against the point's noise floor `r.symmetry_floor`, sizes, energies, the
-    /// cross-section) and the branch count and gap at the scene's energy tolerance.
+    /// Make branch `best` of `r`, with shape `x`, the answer: the solver's fields of `r`
+    /// (branch, convergence, energies, the branch count and gap at the scene's energy
+    /// tolerance) and the reading of `x` ([`Sweep::read_answer`]). The minimum-volume end is the
+    /// caller's: in a scene with the search it must be run again from `x` ([`Sweep::min_volume`]).
     pub fn set_answer(
         &self,
         r: &mut PointResult,
@@ -1013,33 +1044,49 @@ impl<'a> Sweep<'a> {
         best: usize,
         x: &[f64],
     ) -> Result<()> {
-        let pts: Vec<[f64; 3]> = x.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
-        let d = self.analyzer.describe(&pts)?;
-        let cl = crate::analysis::classify_explained(&d, r.symmetry_floor);
         let parts = model.energy(x);
-        for v in [parts.stretch, parts.bend, d.bbox.elongation] {
+        for v in [parts.stretch, parts.bend] {
             if !v.is_finite() {
                 return Err(Error::Numerical(format!(
-                    "f{}_g{}: non-finite energy or size in the answer",
+                    "f{}_g{}: non-finite energy in the answer",
                     r.f, r.gamma
                 )));
             }
         }
+        self.read_answer(r, x)?;
         let b = &r.branches[best];
         r.branch = b.name.clone();
         r.converged = admissible(b);
         r.intersections = b.intersections;
         recount(r, self.ctx.branch.energy_tol);
-        r.n = d.layout.n;
-        r.regime = cl.regime;
-        r.elongation = d.bbox.elongation;
-        r.eq_size = d.bbox.eq_size;
-        r.z_size = d.bbox.z_size;
         r.energy = parts.total();
         r.e_stretch = parts.stretch;
         r.e_bend = parts.bend;
         r.e_barrier = parts.barrier;
         r.barrier_faces = model.barrier_active_faces(x);
+        Ok(())
+    }
+
+    /// Read the answer shape `x` of `r` with the current analysis: every field the analysis
+    /// gives (regime against the point's noise floor `r.symmetry_floor`, sizes, symmetry
+    /// measures, closed apertures, the cross-section; `analysis_version`), and nothing the
+    /// solver gives (energies, branches, convergence stay as recorded).
+    pub fn read_answer(&self, r: &mut PointResult, x: &[f64]) -> Result<()> {
+        let pts: Vec<[f64; 3]> = x.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
+        let d = self.analyzer.describe(&pts)?;
+        if !d.bbox.elongation.is_finite() {
+            return Err(Error::Numerical(format!(
+                "f{}_g{}: non-finite size of the answer",
+                r.f, r.gamma
+            )));
+        }
+        let cl = crate::analysis::classify_explained(&d, r.symmetry_floor);
+        r.analysis_version = crate::analysis::VERSION;
+        r.n = d.layout.n;
+        r.regime = cl.regime;
+        r.elongation = d.bbox.elongation;
+        r.eq_size = d.bbox.eq_size;
+        r.z_size = d.bbox.z_size;
         r.cn = d.symmetry.cn;
         r.mirror = d.symmetry.mirror;
         r.n_closed = d.closure.n_closed;
@@ -1359,6 +1406,8 @@ pub struct SweepReport {
     pub cached: usize,
     pub seconds: f64,
     pub csv: PathBuf,
+    /// Points read by an older analysis ([`stale_analysis`]).
+    pub stale: Vec<String>,
 }
 
 /// The directory of a grid point's files.
@@ -1503,6 +1552,7 @@ pub fn run(
         cached: total - computed.min(total),
         seconds: start.elapsed().as_secs_f64(),
         csv,
+        stale: stale_analysis(&results),
     })
 }
 
@@ -1703,6 +1753,10 @@ pub struct Row {
     /// the mirror symmetry and is classified asymmetric, yet it is closed.
     #[serde(default)]
     pub min_volume_closed: Option<bool>,
+    /// [`crate::analysis::VERSION`] that read this row's shapes (1 in CSVs written before the
+    /// column): a row below the current version was classified by an older analysis.
+    #[serde(default = "first_analysis_version")]
+    pub analysis_version: u32,
 }
 
 impl Row {
@@ -1766,6 +1820,7 @@ impl From<&PointResult> for Row {
                 .min_volume_end
                 .as_ref()
                 .and_then(|m| widest(m.opening_a.iter().flatten().copied())),
+            analysis_version: r.analysis_version,
         }
     }
 }
@@ -1809,6 +1864,10 @@ pub struct Provenance {
     /// is set-up and analysis.
     #[serde(default)]
     pub branch_seconds: std::collections::BTreeMap<String, f64>,
+    /// Points whose answers were read by an older analysis than this binary's
+    /// ([`crate::analysis::VERSION`]; `pollen phase-reread` brings them up to date).
+    #[serde(default)]
+    pub stale_analysis: Vec<String>,
 }
 
 /// Branch kind of a branch name: `jitter-<seed>` counts as `jitter`, `neighbour-<point>` as
@@ -1846,6 +1905,8 @@ pub struct PartialReport {
     pub missing: Vec<PointSpec>,
     /// The CSV written: `<scene>.csv` when every point is done, else `<scene>_partial.csv`.
     pub csv: PathBuf,
+    /// Points read by an older analysis ([`stale_analysis`]).
+    pub stale: Vec<String>,
 }
 
 /// Collect the finished points of a diagram without solving anything. With every point done
@@ -1896,6 +1957,7 @@ pub fn collect_partial(scene_path: &Path, plan: &PhasePlan) -> Result<PartialRep
         branch_seconds: branch_seconds(&results),
         missing,
         csv,
+        stale: stale_analysis(&results),
     })
 }
 
@@ -1906,11 +1968,19 @@ fn region_name(r: Region) -> &'static str {
     }
 }
 
-/// Write the diagram's CSV, sections and provenance (atomically, all or nothing). Returns the
-/// CSV path.
+/// The points of `results` read by an older analysis than this binary's.
+pub fn stale_analysis(results: &[PointResult]) -> Vec<String> {
+    results
+        .iter()
+        .filter(|r| r.analysis_version < crate::analysis::VERSION)
+        .map(|r| format!("f{}_g{}", r.f, r.gamma))
+        .collect()
+}
+
 /// Write `<name>.csv`, `<name>_sections.csv` and `<name>.json` into the plan's data directory
 /// from `results`. `name` is the scene's name for a finished diagram; [`collect_partial`]
-/// writes `<scene>_partial` with the grid points not yet computed listed in `missing`.
+/// writes `<scene>_partial` with the grid points not yet computed listed in `missing`. All
+/// three files or none are written (atomically). Returns the CSV path.
 pub fn write_outputs(
     scene_path: &Path,
     plan: &PhasePlan,
@@ -1966,6 +2036,7 @@ pub fn write_outputs(
             .collect(),
         missing: missing.to_vec(),
         branch_seconds: branch_seconds(results),
+        stale_analysis: stale_analysis(results),
     };
     std::fs::create_dir_all(&plan.data).map_err(|e| Error::io(&plan.data, e))?;
     rundir::write_all_atomic(&[

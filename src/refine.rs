@@ -501,38 +501,18 @@ fn replaces(current: (f64, bool), b: &Branch, tol: f64) -> bool {
     phase::admissible(b) && (!ok || e - b.energy > tol * e.abs().max(1e-12))
 }
 
-/// The point's answer shape if `answer.ply` exists and its energy is the one point.json
-/// records ([`phase::answer_matches`]; a stale file from another run is not used).
-fn usable_answer(
-    sweep: &Sweep,
-    dir: &Path,
-    p: &PointSpec,
-    r: &PointResult,
-) -> Result<Option<Vec<f64>>> {
-    let Some(x) = phase::read_shape_file(sweep, dir, ANSWER_FILE) else {
-        return Ok(None);
-    };
-    Ok(phase::answer_matches(&sweep.model(p)?, &x, r).then_some(x))
-}
-
-/// Recompute the missing answer shapes of the converged points (see the module docs), in
-/// parallel over points, write each as the point's `answer.ply` and put it in `answers`;
-/// record them in `report` (`recovered`, `without_answer`, `recover_seconds`). A symmetric
-/// answer needs the smallest-f forward shape at the same gamma: the seed point's `seed.ply`,
-/// or that shape computed again ([`Sweep::seed`]; not written, so no two jobs write one file).
-fn recover_answers(
+/// The symmetric-branch seed that recomputing the answer of `points[i]` needs, for every i in
+/// `which` whose answer in `results` is the symmetric branch: the smallest-f forward shape at
+/// the same gamma, the seed point's `seed.ply` or that shape computed again ([`Sweep::seed`];
+/// not written, so no two jobs write one file), in parallel over seed points. Indexed like
+/// `points`; None where no seed is needed or none could be had.
+pub(crate) fn symmetric_seeds(
     sweep: &Sweep,
     points: &[PointSpec],
     dirs: &[PathBuf],
     results: &[Option<PointResult>],
-    answers: &mut [Option<Vec<f64>>],
-    report: &mut RefineReport,
-    progress: &(impl Fn(Event) + Sync),
-) -> Result<()> {
-    let start = Instant::now();
-    let missing: Vec<usize> = (0..points.len())
-        .filter(|&i| answers[i].is_none() && results[i].as_ref().is_some_and(|r| r.converged))
-        .collect();
+    which: &[usize],
+) -> Result<Vec<Option<Vec<f64>>>> {
     let f_seed = sweep.ctx.f_seed;
     let seed_point = |i: usize| {
         (points[i].f != f_seed)
@@ -542,11 +522,12 @@ fn recover_answers(
             })
             .flatten()
     };
-    let mut wanted: Vec<usize> = missing
+    let needs: Vec<usize> = which
         .iter()
-        .filter(|&&i| results[i].as_ref().is_some_and(|r| r.branch == "symmetric"))
-        .filter_map(|&i| seed_point(i))
+        .copied()
+        .filter(|&i| results[i].as_ref().is_some_and(|r| r.branch == "symmetric"))
         .collect();
+    let mut wanted: Vec<usize> = needs.iter().filter_map(|&i| seed_point(i)).collect();
     wanted.sort_unstable();
     wanted.dedup();
     let seeds: Vec<(usize, Option<Vec<f64>>)> = wanted
@@ -560,10 +541,46 @@ fn recover_answers(
             Ok((k, x))
         })
         .collect::<Result<_>>()?;
-    let seed_of = |i: usize| {
-        let k = seed_point(i)?;
-        seeds.iter().find(|s| s.0 == k)?.1.as_deref()
+    let mut out = vec![None; points.len()];
+    for i in needs {
+        out[i] = seed_point(i)
+            .and_then(|k| seeds.iter().find(|s| s.0 == k))
+            .and_then(|s| s.1.clone());
+    }
+    Ok(out)
+}
+
+/// The point's answer shape if `answer.ply` exists and its energy is the one point.json
+/// records ([`phase::answer_matches`]; a stale file from another run is not used).
+pub(crate) fn usable_answer(
+    sweep: &Sweep,
+    dir: &Path,
+    p: &PointSpec,
+    r: &PointResult,
+) -> Result<Option<Vec<f64>>> {
+    let Some(x) = phase::read_shape_file(sweep, dir, ANSWER_FILE) else {
+        return Ok(None);
     };
+    Ok(phase::answer_matches(&sweep.model(p)?, &x, r).then_some(x))
+}
+
+/// Recompute the missing answer shapes of the converged points (see the module docs), in
+/// parallel over points, write each as the point's `answer.ply` and put it in `answers`;
+/// record them in `report` (`recovered`, `without_answer`, `recover_seconds`).
+fn recover_answers(
+    sweep: &Sweep,
+    points: &[PointSpec],
+    dirs: &[PathBuf],
+    results: &[Option<PointResult>],
+    answers: &mut [Option<Vec<f64>>],
+    report: &mut RefineReport,
+    progress: &(impl Fn(Event) + Sync),
+) -> Result<()> {
+    let start = Instant::now();
+    let missing: Vec<usize> = (0..points.len())
+        .filter(|&i| answers[i].is_none() && results[i].as_ref().is_some_and(|r| r.converged))
+        .collect();
+    let seeds = symmetric_seeds(sweep, points, dirs, results, &missing)?;
     // One rayon job per point: each is a forward sweep of minutes at the paper's resolution.
     let recovered: Vec<(usize, Option<Vec<f64>>)> = missing
         .par_iter()
@@ -573,7 +590,7 @@ fn recover_answers(
             let r = results[i]
                 .as_ref()
                 .expect("missing answers are of done points");
-            let x = sweep.answer(&points[i], r, seed_of(i))?;
+            let x = sweep.answer(&points[i], r, seeds[i].as_deref())?;
             if let Some(x) = &x {
                 phase::write_shape_file(sweep, &dirs[i], ANSWER_FILE, x)?;
             }

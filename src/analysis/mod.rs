@@ -59,6 +59,16 @@ use std::f64::consts::PI;
 // Thresholds and fixed parameters: all in one place, each with its reason.
 // ------------------------------------------------------------------------------------------
 
+/// Version of the reading: bumped whenever a change here makes the same shape read differently
+/// (a regime, a size, a symmetry measure), so that results computed before it can be told apart
+/// and re-read ([`crate::reread`]) without solving their branches again. Results record it
+/// (`analysis_version`; files older than the field read as 1).
+/// - 1: descriptors of the raw solver positions.
+/// - 2: every shape first turned into the rest frame ([`Analyzer::to_rest_frame`]): the solver
+///   leaves rigid rotations of a few degrees, which moved the symmetry measures by up to
+///   0.02 R0 and so the regimes near their tolerance.
+pub const VERSION: u32 = 2;
+
 /// Half-width of the paper's equatorial ring of vertices, in units of R0.
 /// Reason: Fig. 2 caption, "z-coordinates between -0.04 R0 and 0.04 R0".
 pub const BAND_HALF_WIDTH_R0: f64 = 0.04;

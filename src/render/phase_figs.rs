@@ -552,6 +552,7 @@ mod tests {
             min_volume_mirror: None,
             min_volume_opening_a: None,
             min_volume_closed: None,
+            analysis_version: crate::analysis::VERSION,
         }
     }
 
