@@ -8,7 +8,9 @@
 //!
 //! Markers: a point whose answer did not converge is hatched with a cross and labelled "nc"; a
 //! point whose branch search found more than one distinct branch carries a "*" (its answer is
-//! the lowest-energy one). Regime colours (colour-blind safe, from Okabe-Ito): closed grey,
+//! the lowest-energy one); a point read by an older shape analysis than this binary's
+//! ([`crate::analysis::VERSION`]; `pollen phase-reread` brings it up to date) carries "v<k>"
+//! in the grid and a black corner in the maps, and the legend then says so. Regime colours (colour-blind safe, from Okabe-Ito): closed grey,
 //! open sky blue, asymmetric vermillion, as light tints behind the sections.
 
 use super::colormap::OKABE_ITO;
@@ -235,6 +237,15 @@ impl Draw for PhaseGrid {
                     label.push('*');
                 }
                 text(&sub, &label, (3, 2), 11, Pos::new(HPos::Left, VPos::Top))?;
+                if stale(r) {
+                    text(
+                        &sub,
+                        &format!("v{}", r.analysis_version),
+                        (cell - 4, 2),
+                        10,
+                        Pos::new(HPos::Right, VPos::Top),
+                    )?;
+                }
                 if r.barrier_faces > 0 {
                     // Barrier-supported: the answer leans on the area barrier (not Eq. 1 alone).
                     text(
@@ -289,9 +300,28 @@ impl Draw for PhaseGrid {
             13,
             Pos::new(HPos::Left, VPos::Bottom),
         )?;
-        draw_legend(area, (left, yb + 44))
+        draw_legend(area, (left, yb + 44))?;
+        if self.data.rows.iter().any(stale) {
+            text(
+                area,
+                STALE_NOTE_GRID,
+                (left, yb + 92),
+                11,
+                Pos::new(HPos::Left, VPos::Top),
+            )?;
+        }
+        Ok(())
     }
 }
+
+/// The row was read by an older shape analysis than this binary's.
+fn stale(r: &Row) -> bool {
+    r.analysis_version < crate::analysis::VERSION
+}
+
+const STALE_NOTE_GRID: &str =
+    "v<k>: read by an older shape analysis (version k; pollen phase-reread updates it)";
+const STALE_NOTE_MAP: &str = "black corner: read by an older shape analysis (pollen phase-reread)";
 
 fn draw_legend<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, at: (i32, i32)) -> Result<()> {
     let mut x = at.0;
@@ -408,6 +438,18 @@ impl Draw for RegimeMap {
                                 .draw(&Circle::new((x0 + cw / 2, y0 + chh / 2), 2, WHITE.filled()))
                                 .map_err(drawing_error("barrier mark"))?;
                         }
+                        if stale(r) {
+                            panel
+                                .draw(&Polygon::new(
+                                    vec![
+                                        (x0 + cw - 7, y0),
+                                        (x0 + cw - 1, y0),
+                                        (x0 + cw - 1, y0 + 6),
+                                    ],
+                                    BLACK.filled(),
+                                ))
+                                .map_err(drawing_error("stale mark"))?;
+                        }
                     }
                 }
             }
@@ -437,6 +479,20 @@ impl Draw for RegimeMap {
             )?;
         }
         draw_legend(&legend, (60, 4))?;
+        let stale_rows = self
+            .panels
+            .iter()
+            .filter_map(|(_, d)| d.as_ref())
+            .any(|d| d.rows.iter().any(stale));
+        if stale_rows {
+            text(
+                &legend,
+                STALE_NOTE_MAP,
+                (560, 26),
+                11,
+                Pos::new(HPos::Left, VPos::Top),
+            )?;
+        }
         text(
             &legend,
             "inset square: apertures closed at the minimum-volume end, not regularly",
@@ -573,7 +629,10 @@ mod tests {
         PhaseData {
             rows: vec![
                 row(0.01, 1000.0, Regime::Closed, true),
-                row(0.1, 1000.0, Regime::Asymmetric, true),
+                Row {
+                    analysis_version: 1,
+                    ..row(0.1, 1000.0, Regime::Asymmetric, true)
+                },
                 row(0.01, 7000.0, Regime::Open, false),
             ],
             sections,
@@ -603,6 +662,32 @@ mod tests {
         assert!(svg.contains("nc"), "unconverged point marked");
         assert!(svg.contains("not computed"), "missing point marked");
         assert!(svg.contains("1.51*") || svg.contains("1.51</text>"));
+        let marks = |svg: &str| svg.matches("v1").count();
+        let stale_marks = marks(&svg);
+        assert!(
+            svg.contains("older shape analysis"),
+            "the legend says what v1 means"
+        );
+        let mut current = data();
+        current.rows[1].analysis_version = crate::analysis::VERSION;
+        let fig = PhaseGrid {
+            data: current.clone(),
+            title: "n = 3".into(),
+        };
+        let svg = render_svg(&fig, grid_size(2, 2)).unwrap();
+        assert!(!svg.contains("older shape analysis"));
+        assert_eq!(
+            marks(&svg) + 1,
+            stale_marks,
+            "the row read by analysis 1 is marked"
+        );
+        for (d, marked) in [(current, false), (data(), true)] {
+            let map = RegimeMap {
+                panels: vec![("n = 3".into(), Some(d))],
+            };
+            let svg = render_svg(&map, REGIME_MAP_SIZE).unwrap();
+            assert_eq!(svg.contains("older shape analysis"), marked);
+        }
     }
 
     /// Snapshots of the phase figures from the committed fixture (tests/fixtures/phase: a 2 x 2
