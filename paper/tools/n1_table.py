@@ -5,7 +5,9 @@ Usage: python3 paper/tools/n1_table.py [data/phase_n1]
 
 Reads the search result of every point (the answer at Delta V/V0 = 0.35 and the end of the
 closure-ruled continuation, `min_volume_end`), so the table in paper/report.md ("n = 1 at the
-paper's resolution") can be regenerated and checked against the committed data.
+paper's resolution") can be regenerated and checked against the committed data. The last column
+is the version of the shape analysis that read the point (`analysis_version`, 1 when absent:
+1 = raw positions, 2 = rest frame; `pollen phase-reread` brings a point to the current one).
 """
 import glob
 import json
@@ -33,6 +35,11 @@ def ended_by(end):
     return f"{stop} ({why})" if why else stop
 
 
+def version(r):
+    """The analysis version that read the point; files written before it was recorded are 1."""
+    return r.get("analysis_version", 1)
+
+
 def widest(values):
     vals = [v for v in values if v is not None]
     return max(vals) if vals else None
@@ -40,18 +47,20 @@ def widest(values):
 
 print("| f | gamma | regime at 0.35 | E/rho_ex at 0.35 | end Delta V/V0 | ended by | regime at the end "
       "| rim opening at the end (a) | mirror at the end (R0) | edge strain min / max at the end "
-      "| point wall time (s) |")
-print("| --- " * 11 + "|")
+      "| point wall time (s) | analysis |")
+print("| --- " * 12 + "|")
 for r in points:
     e = r["min_volume_end"]
     g = r["gamma"]
     print(f"| {r['f']:g} | {g:g} | {r['regime']} | {r['energy']:.3f} | {e['dv']:.2f} | {ended_by(e)} "
           f"| {e['regime']} | {widest(e['opening_a']):.1f} | {e['mirror']:.3f} "
-          f"| {100 * e['strain_min']:.0f} % / +{100 * e['strain_max']:.0f} % | {r['seconds']:.0f} |")
+          f"| {100 * e['strain_min']:.0f} % / +{100 * e['strain_max']:.0f} % | {r['seconds']:.0f} | v{version(r)} |")
 
 print()
 n = len(points)
 print(f"points: {n}")
+for v in sorted({version(r) for r in points}):
+    print(f"read by analysis version {v}: {sum(version(r) == v for r in points)}")
 print("converged at 0.35:", sum(r["converged"] for r in points), "n_closed at 0.35 > 0:",
       sum(r["n_closed"] > 0 for r in points), "intersections:", sum(r["intersections"] for r in points))
 for reg in ("open", "asymmetric", "symmetric", "closed"):
