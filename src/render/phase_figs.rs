@@ -10,8 +10,9 @@
 //! point whose branch search found more than one distinct branch carries a "*" (its answer is
 //! the lowest-energy one); a point read by an older shape analysis than this binary's
 //! ([`crate::analysis::VERSION`]; `pollen phase-reread` brings it up to date) carries "v<k>"
-//! in the grid and a black corner in the maps, and the legend then says so. Regime colours (colour-blind safe, from Okabe-Ito): closed grey,
-//! open sky blue, asymmetric vermillion, as light tints behind the sections.
+//! in the grid and a black corner in the maps, and the legend then says so. Regime colours
+//! (colour-blind safe, from Okabe-Ito): closed grey, open sky blue, asymmetric vermillion, as
+//! light tints behind the sections.
 
 use super::colormap::OKABE_ITO;
 use super::drawing_error;
