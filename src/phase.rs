@@ -2038,16 +2038,43 @@ pub fn write_outputs(
         branch_seconds: branch_seconds(results),
         stale_analysis: stale_analysis(results),
     };
-    std::fs::create_dir_all(&plan.data).map_err(|e| Error::io(&plan.data, e))?;
-    rundir::write_all_atomic(&[
+    let tables = [
         (
             csv.clone(),
             rundir::csv_bytes_nullable(&csv, &rows, ROW_NULLABLE)?,
         ),
         (sec.clone(), rundir::csv_bytes(&sec, &srows)?),
-        (prov.clone(), rundir::json_bytes(&prov, &p)?),
-    ])?;
+    ];
+    if up_to_date_outputs(&tables, &prov, &p) {
+        return Ok(csv);
+    }
+    std::fs::create_dir_all(&plan.data).map_err(|e| Error::io(&plan.data, e))?;
+    let [t0, t1] = tables;
+    rundir::write_all_atomic(&[t0, t1, (prov.clone(), rundir::json_bytes(&prov, &p)?)])?;
     Ok(csv)
+}
+
+/// True if a diagram's outputs on disk are what [`write_outputs`] would write, up to the
+/// provenance's `git_revision` and `sweep_seconds`: the two CSVs byte for byte, the sidecar in
+/// every other field. Such outputs are left alone, so a run that finds every point done (a
+/// second `make figures`) changes no file, and the sidecar keeps naming the binary and the
+/// sweep time of the run that last changed the diagram rather than a no-op's.
+fn up_to_date_outputs(tables: &[(PathBuf, Vec<u8>)], prov: &Path, p: &Provenance) -> bool {
+    let Ok(old_bytes) = std::fs::read(prov) else {
+        return false;
+    };
+    let Ok(old) = serde_json::from_slice::<Provenance>(&old_bytes) else {
+        return false;
+    };
+    let same = Provenance {
+        git_revision: old.git_revision,
+        sweep_seconds: old.sweep_seconds,
+        ..p.clone()
+    };
+    tables
+        .iter()
+        .all(|(path, bytes)| std::fs::read(path).is_ok_and(|b| &b == bytes))
+        && rundir::json_bytes(prov, &same).is_ok_and(|b| b == old_bytes)
 }
 
 /// Read a diagram's CSV.
@@ -2380,9 +2407,27 @@ symmetric_from = 0.1
         }
         let secs = read_sections(&dir.join("phase_tiny_sections.csv")).unwrap();
         assert!(secs.iter().any(|s| s.gamma == 1000.0 && s.f == 0.1));
+        // The sidecar as an older binary would have left it: a no-op run keeps it (and the
+        // CSVs) byte for byte.
+        let side = dir.join("phase_tiny.json");
+        let text = std::fs::read_to_string(&side).unwrap();
+        let rev = format!("\"git_revision\": \"{}\"", crate::rundir::GIT_REV);
+        assert!(text.contains(&rev), "{text}");
+        let older = text.replace(&rev, "\"git_revision\": \"0123456789ab\"");
+        std::fs::write(&side, &older).unwrap();
+        let tables = |d: &Path| {
+            ["phase_tiny.csv", "phase_tiny_sections.csv"].map(|f| std::fs::read(d.join(f)).unwrap())
+        };
+        let before = tables(&dir);
         let again = run(Path::new("tiny.toml"), &plan, |_, _, _, _| {}).unwrap();
         assert_eq!(again.computed, 0, "resumed: nothing recomputed");
         assert_eq!(read_csv(&again.csv).unwrap().len(), 2);
+        assert_eq!(
+            std::fs::read_to_string(&side).unwrap(),
+            older,
+            "sidecar kept"
+        );
+        assert_eq!(tables(&dir), before);
 
         // A fresh checkout: the seed point's result is kept but its seed shape is gone, and a
         // larger-f point needs it. Only the seed is redone (not the seed point), and it is the
