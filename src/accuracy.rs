@@ -247,6 +247,7 @@ pub fn make_solver<'m>(
                 kkt_tol: tol.kkt,
                 vol_tol: tol.volume,
                 max_iterations: caps.newton_iterations,
+                max_iterations_moving: caps.newton_iterations,
                 ..Default::default()
             },
         )?)),

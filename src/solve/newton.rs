@@ -66,8 +66,18 @@ pub struct NewtonOptions {
     pub kkt_tol: f64,
     /// |V - V_target|/V0 to reach (default 1e-10).
     pub vol_tol: f64,
-    /// Newton iterations allowed per solve (default 200).
+    /// Newton iterations allowed per solve (default 200), unless the solve is still moving
+    /// (see `max_iterations_moving`).
     pub max_iterations: usize,
+    /// Newton iterations allowed in all to a solve that is still moving at `max_iterations`:
+    /// its objective fell by more than `stall_energy_drop` (relative) over the last
+    /// `stall_window` iterations, so it is following a snap to another state rather than
+    /// crawling (default 1000; equal to `max_iterations`: no extension). Measured case: the
+    /// gamma = 1000, f = 0.01 tricolpate step 0.34 -> 0.35 at (R0/a)^2 = 592.4 slides from the
+    /// forward branch (E/rho_ex 5.26, kkt 0.3 at 200 iterations, energy falling) into a
+    /// contact- and barrier-held state at 4.683 (kkt 5e-9), which it reaches after about 650
+    /// iterations. A solve that converges within `max_iterations` is untouched.
+    pub max_iterations_moving: usize,
     /// CG iterations allowed per Newton iteration (default 300).
     pub max_cg: usize,
     /// Refactorize the preconditioner when an inner solve took more CG iterations (default 20).
@@ -104,6 +114,7 @@ impl Default for NewtonOptions {
             kkt_tol: 1e-6,
             vol_tol: 1e-10,
             max_iterations: 200,
+            max_iterations_moving: 1000,
             max_cg: 300,
             refactor_cg: 20,
             max_step: 0.5,
@@ -475,7 +486,15 @@ impl<'m> Newton<'m> {
                 break (Stop::Converged, kkt, vol_err, mu, e, ec);
             }
             if it >= o.max_iterations {
-                break (Stop::MaxIterations, kkt, vol_err, mu, e, ec);
+                // Past the cap only while the objective is still falling (`max_iterations_moving`).
+                let w = o.stall_window;
+                let falling = w > 0 && objective.len() >= w && {
+                    let e_old = objective[objective.len() - w];
+                    e_old - (e.total() + ec) > o.stall_energy_drop * e_old.abs().max(1.0)
+                };
+                if !falling || it >= o.max_iterations_moving {
+                    break (Stop::MaxIterations, kkt, vol_err, mu, e, ec);
+                }
             }
             // Stagnation: the residual has not halved over the last `stall_window` iterations
             // (a crushed aperture triangle makes the energy non-smooth there and Newton crawls
@@ -820,5 +839,71 @@ mod tests {
             assert!(rep.kkt <= 1e-6 && rep.vol_err <= 1e-10);
             assert!(rep.energy.total() > 0.0);
         }
+    }
+
+    /// A solve still moving downhill at `max_iterations` goes on to `max_iterations_moving`
+    /// along exactly the trajectory it would have followed without the cap; one whose objective
+    /// is not falling (by the `stall_energy_drop` test) stops at the cap.
+    #[test]
+    fn a_solve_still_falling_at_the_cap_goes_on() {
+        let mut m = sphere(3);
+        let geom = ApertureSpec::Colpi {
+            n: 3,
+            area: 1.0 / 3.0,
+            psi: Psi(f64::INFINITY),
+        }
+        .build()
+        .unwrap();
+        label(&mut m, geom.as_ref());
+        let t = Topology::new(&m).unwrap();
+        let model = Model::new(
+            &m,
+            &t,
+            Material {
+                gamma: 1000.0,
+                f: 0.05,
+            },
+        )
+        .unwrap();
+        let v_target = model.v0 * 0.9;
+        // A relaxed shape at the target volume, shaken: the solve back is downhill all along.
+        let mut x = m.flat().to_vec();
+        let rep = Newton::new(&model, NewtonOptions::default())
+            .unwrap()
+            .solve(&mut x, v_target)
+            .unwrap();
+        assert!(rep.converged, "{rep:?}");
+        let mut rng = crate::rng::Rng::new(7);
+        let h = 0.2 * model.a;
+        for xi in x.iter_mut() {
+            *xi += rng.range(-h, h);
+        }
+        let options = |cap: usize, moving: usize, drop: f64| NewtonOptions {
+            max_iterations: cap,
+            max_iterations_moving: moving,
+            stall_window: 2,
+            stall_energy_drop: drop,
+            ..Default::default()
+        };
+        let run = |o: NewtonOptions| {
+            let mut y = x.clone();
+            let rep = Newton::new(&model, o)
+                .unwrap()
+                .solve(&mut y, v_target)
+                .unwrap();
+            (rep, y)
+        };
+        let (free, y_free) = run(options(200, 200, 0.0));
+        assert!(free.converged, "{free:?}");
+        assert!(free.iterations >= 4, "too easy to test the cap: {free:?}");
+        let (capped, _) = run(options(2, 2, 0.0));
+        assert_eq!((capped.stop, capped.iterations), (Stop::MaxIterations, 2));
+        let (extended, y_ext) = run(options(2, 1000, 0.0));
+        assert!(extended.converged, "{extended:?}");
+        assert_eq!(extended.iterations, free.iterations);
+        assert_eq!(y_ext, y_free, "the extension changed the trajectory");
+        // No relative drop counts as falling: the cap holds.
+        let (held, _) = run(options(2, 1000, 1e9));
+        assert_eq!((held.stop, held.iterations), (Stop::MaxIterations, 2));
     }
 }
