@@ -1,7 +1,8 @@
 #!/usr/bin/env python3
 """Compare the points of a diagram solved again from scratch (`pollen run <scene> --data NEW`)
 with the committed search results, point by point: answer branch, energy, regime, analysis
-version, wall time. Only the points the new run has finished are listed.
+version, wall time. Only the points both directories hold are listed (so two partial
+re-solves can be compared too).
 
 Usage (from the repository root):
     python3 paper/tools/resolve_compare.py data/phase_n3 data/resolve_n3/phase_n3
@@ -12,8 +13,11 @@ old_dir, new_dir = sys.argv[1], sys.argv[2]
 rows = []
 for p in sorted(glob.glob(os.path.join(new_dir, "*", "point.json"))):
     name = os.path.basename(os.path.dirname(p))
+    old_path = os.path.join(old_dir, name, "point.json")
+    if not os.path.exists(old_path):
+        continue
     new = json.load(open(p))
-    old = json.load(open(os.path.join(old_dir, name, "point.json")))
+    old = json.load(open(old_path))
     rel = (new["energy"] - old["energy"]) / abs(old["energy"])
     rows.append((new["f"], new["gamma"], name, old, new, rel))
 rows.sort(key=lambda r: (r[0], r[1]))
