@@ -75,8 +75,9 @@ pub struct NewtonOptions {
     /// crawling (default 1000; equal to `max_iterations`: no extension). Measured case: the
     /// gamma = 1000, f = 0.01 tricolpate step 0.34 -> 0.35 at (R0/a)^2 = 592.4 slides from the
     /// forward branch (E/rho_ex 5.26, kkt 0.3 at 200 iterations, energy falling) into a
-    /// contact- and barrier-held state at 4.683 (kkt 5e-9), which it reaches after about 650
-    /// iterations. A solve that converges within `max_iterations` is untouched.
+    /// contact- and barrier-held state with one colpus closed, which it reaches after 498
+    /// iterations (E/rho_ex 4.6665, kkt 1.3e-7). A solve that converges within
+    /// `max_iterations` is untouched.
     pub max_iterations_moving: usize,
     /// CG iterations allowed per Newton iteration (default 300).
     pub max_cg: usize,
