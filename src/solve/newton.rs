@@ -809,8 +809,9 @@ mod tests {
     use crate::model::testutil::sphere;
     use crate::model::Material;
 
-    #[test]
-    fn newton_follows_a_short_pathway_to_tight_tolerance() {
+    /// Three colpi (A_ap/A0 = 1/3) on the level-3 octahedral sphere, gamma 1000, f 0.05: the
+    /// rest positions and the model.
+    fn tricolpate() -> (Vec<f64>, Model) {
         let mut m = sphere(3);
         let geom = ApertureSpec::Colpi {
             n: 3,
@@ -821,17 +822,18 @@ mod tests {
         .unwrap();
         label(&mut m, geom.as_ref());
         let t = Topology::new(&m).unwrap();
-        let model = Model::new(
-            &m,
-            &t,
-            Material {
-                gamma: 1000.0,
-                f: 0.05,
-            },
-        )
-        .unwrap();
+        let material = Material {
+            gamma: 1000.0,
+            f: 0.05,
+        };
+        let model = Model::new(&m, &t, material).unwrap();
+        (m.flat().to_vec(), model)
+    }
+
+    #[test]
+    fn newton_follows_a_short_pathway_to_tight_tolerance() {
+        let (mut x, model) = tricolpate();
         let mut newton = Newton::new(&model, NewtonOptions::default()).unwrap();
-        let mut x = m.flat().to_vec();
         for k in 1..=6 {
             let dv = 0.05 * k as f64;
             let rep = newton.solve(&mut x, model.v0 * (1.0 - dv)).unwrap();
@@ -847,28 +849,9 @@ mod tests {
     /// is not falling (by the `stall_energy_drop` test) stops at the cap.
     #[test]
     fn a_solve_still_falling_at_the_cap_goes_on() {
-        let mut m = sphere(3);
-        let geom = ApertureSpec::Colpi {
-            n: 3,
-            area: 1.0 / 3.0,
-            psi: Psi(f64::INFINITY),
-        }
-        .build()
-        .unwrap();
-        label(&mut m, geom.as_ref());
-        let t = Topology::new(&m).unwrap();
-        let model = Model::new(
-            &m,
-            &t,
-            Material {
-                gamma: 1000.0,
-                f: 0.05,
-            },
-        )
-        .unwrap();
+        let (mut x, model) = tricolpate();
         let v_target = model.v0 * 0.9;
         // A relaxed shape at the target volume, shaken: the solve back is downhill all along.
-        let mut x = m.flat().to_vec();
         let rep = Newton::new(&model, NewtonOptions::default())
             .unwrap()
             .solve(&mut x, v_target)
