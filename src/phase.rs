@@ -1581,6 +1581,88 @@ pub fn run_subset(
     Ok((computed, collect_partial(scene_path, plan)?))
 }
 
+/// Run `first` and then `rest` with one worker per rayon thread, each item one task: a worker
+/// takes the next `first` item if any is left, else the first `rest` item whose key no
+/// unfinished `first` item has (waiting while none is ready). So the items of `rest` that
+/// depend on a `first` item of their key (the seed of their gamma) start as soon as that one is
+/// finished, not when all of `first` is. After an error no task is started; the first error is
+/// returned once the running tasks are finished.
+fn run_keyed<P: Sync>(
+    first: &[&P],
+    rest: &[&P],
+    key: impl Fn(&P) -> u64 + Sync,
+    do_first: impl Fn(&P) -> Result<()> + Sync,
+    do_rest: impl Fn(&P) -> Result<()> + Sync,
+) -> Result<()> {
+    struct Queue<'a, P> {
+        first: std::collections::VecDeque<&'a P>,
+        rest: Vec<&'a P>,
+        /// Keys with a `first` item not yet finished, with their count.
+        pending: std::collections::HashMap<u64, usize>,
+        failed: bool,
+    }
+    let mut pending = std::collections::HashMap::new();
+    for p in first {
+        *pending.entry(key(p)).or_insert(0) += 1;
+    }
+    let queue = std::sync::Mutex::new(Queue {
+        first: first.iter().copied().collect(),
+        rest: rest.to_vec(),
+        pending,
+        failed: false,
+    });
+    let ready = std::sync::Condvar::new();
+    let error: std::sync::Mutex<Option<Error>> = Default::default();
+    // The next task: (item, is it a `first` one), or None when there is nothing left to start.
+    let next = || -> Option<(&P, bool)> {
+        let mut q = queue.lock().expect("task queue");
+        loop {
+            if q.failed {
+                return None;
+            }
+            if let Some(p) = q.first.pop_front() {
+                return Some((p, true));
+            }
+            if let Some(i) = q.rest.iter().position(|p| !q.pending.contains_key(&key(p))) {
+                return Some((q.rest.remove(i), false));
+            }
+            if q.rest.is_empty() {
+                return None;
+            }
+            q = ready.wait(q).expect("task queue");
+        }
+    };
+    let work = || {
+        while let Some((p, is_first)) = next() {
+            let outcome = if is_first { do_first(p) } else { do_rest(p) };
+            let mut q = queue.lock().expect("task queue");
+            if is_first {
+                let k = key(p);
+                if let Some(n) = q.pending.get_mut(&k) {
+                    *n -= 1;
+                    if *n == 0 {
+                        q.pending.remove(&k);
+                    }
+                }
+            }
+            if let Err(e) = outcome {
+                q.failed = true;
+                error.lock().expect("task error").get_or_insert(e);
+            }
+            ready.notify_all();
+        }
+    };
+    rayon::scope(|s| {
+        for _ in 0..rayon::current_num_threads().max(1) {
+            s.spawn(|_| work());
+        }
+    });
+    match error.into_inner().expect("task error") {
+        Some(e) => Err(e),
+        None => Ok(()),
+    }
+}
+
 /// Solve every point of `points` (a subset of the plan's, smallest f first) that has no
 /// up-to-date result: the smallest-f points first, keeping their seed shapes for the symmetric
 /// branch of the others at the same gamma. Returns how many points were computed.
@@ -1615,67 +1697,60 @@ fn solve_points(
         progress(&p.name(), Some(&r), k, total);
         Ok(s)
     };
-    // One rayon job per point (`with_max_len(1)`): a point costs minutes, and rayon's adaptive
-    // splitting would otherwise leave several uncached points in one sequential chunk while the
-    // other thread has only cached ones (measured: a resumed n = 2 sweep ran its two remaining
-    // smallest-f points one after the other on one of the two cores).
-    first
-        .par_iter()
-        .with_max_len(1)
-        .try_for_each(|p| -> Result<()> {
-            let cached_point = cached(plan, p).is_some();
-            let needs = need_seed(p);
-            let reused = match (cached_point, needs) {
-                (true, false) => Some(None),
-                (true, true) => Some(match read_seed(&sweep, plan, p) {
-                    Some(x) => Some(x),
-                    None => {
-                        // Done, but its seed shape is gone (shapes are not committed): only
-                        // the forward sweep to the seed volume is redone, not the point.
-                        let s = sweep.seed(p)?;
-                        if let Some(x) = &s {
-                            write_seed(&sweep, plan, p, x)?;
-                        }
-                        s
-                    }
-                }),
-                (false, _) => None,
-            };
-            let s = match reused {
-                Some(seed) => {
-                    let k = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
-                    progress(&p.name(), None, k, total);
-                    seed
-                }
+    // The smallest-f point at a gamma makes the seed of the others at that gamma, so a
+    // larger-f point can start once that one is finished, not only when the whole smallest-f
+    // row is: one long seed point (gamma = 300, say) would otherwise leave the other core idle
+    // (`run_keyed`; each point one task, as a point costs minutes).
+    let gamma_key = |p: &PointSpec| p.gamma.to_bits();
+    let first_point = |p: &PointSpec| -> Result<()> {
+        let cached_point = cached(plan, p).is_some();
+        let needs = need_seed(p);
+        let reused = match (cached_point, needs) {
+            (true, false) => Some(None),
+            (true, true) => Some(match read_seed(&sweep, plan, p) {
+                Some(x) => Some(x),
                 None => {
-                    let s = solve_one(p, None)?;
+                    // Done, but its seed shape is gone (shapes are not committed): only the
+                    // forward sweep to the seed volume is redone, not the point.
+                    let s = sweep.seed(p)?;
                     if let Some(x) = &s {
                         write_seed(&sweep, plan, p, x)?;
                     }
                     s
                 }
-            };
-            if let Some(x) = s {
-                seeds.lock().expect("seed map").insert(p.gamma.to_bits(), x);
-            }
-            Ok(())
-        })?;
-    rest.par_iter()
-        .with_max_len(1)
-        .try_for_each(|p| -> Result<()> {
-            if cached(plan, p).is_some() {
+            }),
+            (false, _) => None,
+        };
+        let s = match reused {
+            Some(seed) => {
                 let k = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
                 progress(&p.name(), None, k, total);
-                return Ok(());
+                seed
             }
-            let seed = seeds
-                .lock()
-                .expect("seed map")
-                .get(&p.gamma.to_bits())
-                .cloned();
-            solve_one(p, seed)?;
-            Ok(())
-        })?;
+            None => {
+                let s = solve_one(p, None)?;
+                if let Some(x) = &s {
+                    write_seed(&sweep, plan, p, x)?;
+                }
+                s
+            }
+        };
+        if let Some(x) = s {
+            seeds.lock().expect("seed map").insert(gamma_key(p), x);
+        }
+        Ok(())
+    };
+    let rest_point = |p: &PointSpec| -> Result<()> {
+        if cached(plan, p).is_some() {
+            let k = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+            progress(&p.name(), None, k, total);
+            return Ok(());
+        }
+        let seed = seeds.lock().expect("seed map").get(&gamma_key(p)).cloned();
+        solve_one(p, seed)?;
+        Ok(())
+    };
+    run_keyed(&first, &rest, gamma_key, first_point, rest_point)?;
     Ok(computed.into_inner())
 }
 
@@ -2369,6 +2444,83 @@ symmetric = false
 
     /// A whole (tiny) diagram: every point converges, is classified, the CSVs are complete and
     /// finite, and a second run recomputes nothing.
+    /// The scheduler of `solve_points`: on two threads a dependent task waits for the first
+    /// task of its key and no longer; a task of another key runs meanwhile; an error stops
+    /// the hand-out of tasks and is returned.
+    #[test]
+    fn dependent_points_start_when_their_seed_point_is_done() {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(2)
+            .build()
+            .unwrap();
+        // (key, id): the first items are the seed points, of keys 1 and 2.
+        let (slow, quick) = ((1u64, 0u64), (2, 1));
+        let dependents = [(1u64, 10u64), (2, 11), (2, 12)];
+        let first: Vec<&(u64, u64)> = vec![&slow, &quick];
+        let rest: Vec<&(u64, u64)> = dependents.iter().collect();
+        let log = std::sync::Mutex::new(Vec::<(u64, &'static str)>::new());
+        let note = |id: u64, what| log.lock().unwrap().push((id, what));
+        pool.install(|| {
+            run_keyed(
+                &first,
+                &rest,
+                |p| p.0,
+                |p| {
+                    note(p.1, "start");
+                    if p.1 == slow.1 {
+                        std::thread::sleep(std::time::Duration::from_millis(300));
+                    }
+                    note(p.1, "end");
+                    Ok(())
+                },
+                |p| {
+                    note(p.1, "start");
+                    note(p.1, "end");
+                    Ok(())
+                },
+            )
+        })
+        .unwrap();
+        let log = log.into_inner().unwrap();
+        let at = |id: u64, what: &str| log.iter().position(|e| *e == (id, what)).unwrap();
+        assert_eq!(log.len(), 10, "every task ran once: {log:?}");
+        assert!(
+            at(10, "start") > at(slow.1, "end"),
+            "waited for its seed: {log:?}"
+        );
+        for id in [11, 12] {
+            assert!(at(id, "start") > at(quick.1, "end"), "{log:?}");
+            assert!(
+                at(id, "end") < at(slow.1, "end"),
+                "not held up by key 1: {log:?}"
+            );
+        }
+
+        let ran = std::sync::atomic::AtomicUsize::new(0);
+        let failed = pool.install(|| {
+            run_keyed(
+                &first,
+                &rest,
+                |p| p.0,
+                |p| {
+                    ran.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+                    if p.1 == quick.1 {
+                        Err(Error::Numerical("deliberate".into()))
+                    } else {
+                        Ok(())
+                    }
+                },
+                |_| {
+                    ran.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+                    Ok(())
+                },
+            )
+        });
+        assert!(matches!(failed, Err(Error::Numerical(_))), "{failed:?}");
+        // Key 2's dependents never start once its seed failed.
+        assert!(ran.into_inner() <= 3);
+    }
+
     #[test]
     fn a_tiny_diagram_runs_and_resumes() {
         let dir = std::env::temp_dir().join(format!("pollen-phase-{}", std::process::id()));
