@@ -489,10 +489,13 @@ impl<'m> Newton<'m> {
             if it >= o.max_iterations {
                 // Past the cap only while the objective is still falling (`max_iterations_moving`).
                 let w = o.stall_window;
-                let falling = w > 0 && objective.len() >= w && {
-                    let e_old = objective[objective.len() - w];
-                    e_old - (e.total() + ec) > o.stall_energy_drop * e_old.abs().max(1.0)
-                };
+                let falling = w > 0
+                    && objective.len() >= w
+                    && fell(
+                        objective[objective.len() - w],
+                        e.total() + ec,
+                        o.stall_energy_drop,
+                    );
                 if !falling || it >= o.max_iterations_moving {
                     break (Stop::MaxIterations, kkt, vol_err, mu, e, ec);
                 }
@@ -508,8 +511,7 @@ impl<'m> Newton<'m> {
                     .iter()
                     .fold(f64::INFINITY, |a, &b| a.min(b));
                 let old = history[k];
-                let (e_old, e_now) = (objective[k], e.total() + ec);
-                let moving = e_old - e_now > o.stall_energy_drop * e_old.abs().max(1.0);
+                let moving = fell(objective[k], e.total() + ec, o.stall_energy_drop);
                 if kkt.max(vol_err) > 0.5 * old && past >= 0.5 * old && !moving {
                     break (Stop::Stalled, kkt, vol_err, mu, e, ec);
                 }
@@ -794,6 +796,13 @@ enum HvTarget {
     Hp,
     #[allow(dead_code)]
     Z,
+}
+
+/// Whether an objective fell from `e_old` to `e_now` by more than `drop` relative to
+/// `max(|e_old|, 1)`: the energy condition shared by the stall test (a solve still moving is
+/// not stalled) and the cap extension (`max_iterations_moving`).
+fn fell(e_old: f64, e_now: f64, drop: f64) -> bool {
+    e_old - e_now > drop * e_old.abs().max(1.0)
 }
 
 /// Energy parts at a shape (convenience for reports).
