@@ -310,6 +310,20 @@ pub fn min_pathway_transition(
     c3_transition
 }
 
+/// The lowest of the usable branches `(energy, name)`, forward first: a later branch is taken
+/// only if it is lower by more than [`SAME_ENERGY`] (relative), so two branches that reached the
+/// same state (equal to solver noise, 1e-11 on the finest mesh) keep the first one's name on
+/// every re-solve instead of swapping it with the last digits.
+fn lowest_branch<'n>(candidates: &[(f64, &'n str)]) -> Option<(f64, &'n str)> {
+    candidates.iter().copied().reduce(|a, b| {
+        if b.0 < a.0 - SAME_ENERGY * a.0.abs() {
+            b
+        } else {
+            a
+        }
+    })
+}
+
 /// `(dv, E_forward, E_c3)` at the volumes both runs solved and converged, in order.
 fn common_volumes(fwd: &Run, c3: &Run) -> Vec<(f64, f64, f64)> {
     let mut common: Vec<(f64, f64, f64)> = c3
@@ -396,11 +410,7 @@ pub fn read_mesh(dir: &Path) -> Result<MeshRow> {
         Some((s, r)) => (Some(r.energy / rho(&s.info)), Some(r.converged), r.cn),
         None => (None, None, None),
     };
-    // Lowest usable branch; forward on a tie.
-    let best = candidates
-        .iter()
-        .copied()
-        .reduce(|a, b| if b.0 < a.0 { b } else { a });
+    let best = lowest_branch(&candidates);
     let c3_transition_dv = c3.as_ref().and_then(|c| {
         let floor = fwd
             .info
@@ -1086,8 +1096,18 @@ mod tests {
         );
     }
 
-    /// The C3 sibling is read; a lower C3 branch is the answer; an unconverged step is marked
-    /// and never the answer; a missing forward run is refused.
+    /// Branches equal to within `SAME_ENERGY` keep the forward name; a lower one wins.
+    #[test]
+    fn the_lowest_branch_keeps_the_forward_name_when_another_ties_to_noise() {
+        let tie = [(27.842855051, "forward"), (27.842855050, "c3")];
+        assert_eq!(lowest_branch(&tie), Some((27.842855051, "forward")));
+        let lower = [(28.389, "forward"), (27.838, "c3")];
+        assert_eq!(lowest_branch(&lower), Some((27.838, "c3")));
+        let only = [(27.8, "c3")];
+        assert_eq!(lowest_branch(&only), Some((27.8, "c3")));
+        assert_eq!(lowest_branch(&[]), None);
+    }
+
     #[test]
     fn the_restricted_branch_stops_being_lowest_where_it_rises_for_good() {
         let row = |dv: f64, energy: f64, converged: bool| Row {
@@ -1128,6 +1148,8 @@ mod tests {
         assert_eq!(sym_crossing(&high, &[&fwd, &other]), None);
     }
 
+    /// The C3 sibling is read; a lower C3 branch is the answer; an unconverged step is marked
+    /// and never the answer; a missing forward run is refused.
     #[test]
     fn branches_unconverged_steps_and_missing_runs() {
         let tmp = temp("branches");

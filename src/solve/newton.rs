@@ -471,6 +471,7 @@ impl<'m> Newton<'m> {
         let mut fails = 0usize;
         let mut history: Vec<f64> = Vec::new();
         let mut objective: Vec<f64> = Vec::new();
+        let noise = merit_noise(model);
         Self::symmetrize(model, x);
         let (stop, kkt, vol_err, mu, energy, e_contact) = loop {
             let e = model.energy_grad(x, &mut self.buf.g, &mut self.ws);
@@ -605,7 +606,10 @@ impl<'m> Newton<'m> {
             let eb = model.energy(&base).total() + self.contact_energy(&base);
             self.evaluations += 1;
             let phib = merit(eb, model.volume(&base) - v_target);
-            let tiny = slope.abs() <= 1e-13 * phib.abs().max(1e-300);
+            // Below the merit's rounding noise (relative 1e-13, or the absolute floor of
+            // `merit_noise`) the Armijo test compares rounding errors: the step is then taken
+            // as the model gives it, and the KKT residual of the next iteration judges it.
+            let tiny = slope.abs() <= (1e-13 * phib.abs().max(1e-300)).max(noise);
             // The tangential line search starts at the fraction of d_t certified from the base.
             let dt = std::mem::take(&mut self.buf.dt);
             let mut alpha = if ok && eb.is_finite() {
@@ -615,6 +619,8 @@ impl<'m> Newton<'m> {
             };
             self.buf.dt = dt;
             let mut accepted = false;
+            // Merit change of the last tangential trial (for the trace).
+            let mut last_dphi = f64::NAN;
             if ok && eb.is_finite() && alpha > 0.0 {
                 for _ in 0..30 {
                     for ((t, bi), ti) in self.buf.xt.iter_mut().zip(&base).zip(&self.buf.dt) {
@@ -626,6 +632,7 @@ impl<'m> Newton<'m> {
                     self.evaluations += 1;
                     if et.is_finite() {
                         let phit = merit(et, model.volume(&self.buf.xt) - v_target);
+                        last_dphi = phit - phib;
                         if tiny || phit <= phib + 1e-4 * alpha * slope {
                             accepted = true;
                             break;
@@ -654,7 +661,8 @@ impl<'m> Newton<'m> {
                     .map_or((0, 0), |c| (c.rebuilds(), c.swept_checks()));
                 eprintln!(
                     "  newton it {it}: kkt {kkt:.2e} vol {vol_err:.2e} cg {cg_iters} neg {negative} \
-                     alpha {alpha:.3} capped {capped} accepted {accepted} contact {ec:.3e} \
+                     alpha {alpha:.3} slope {slope:.3e} merit {phib:.6e} dmerit {last_dphi:.3e} \
+                     capped {capped} accepted {accepted} contact {ec:.3e} \
                      list rebuilds {rebuilds} swept checks {swept}"
                 );
             }
@@ -796,6 +804,19 @@ enum HvTarget {
     Hp,
     #[allow(dead_code)]
     Z,
+}
+
+/// Absolute rounding noise of the merit function (rho_ex units): each hinge's 1 - cos(theta -
+/// theta0) is the difference of two numbers near 1, so it carries an absolute error of about
+/// `f64::EPSILON rho_h` whatever its size, and the sum over N_h hinges one of about
+/// `EPSILON sqrt(N_h) rho_max`; ten times that. Measured on the first step of the Psi = 1 pore
+/// pathway at (R0/a)^2 = 592.4 (E/rho_ex 0.107, 25839 hinges): the merit's change along the
+/// Newton direction scattered by +-2e-13 for step lengths down to 1e-7, against 3.6e-13 here,
+/// while the model's predicted decrease of the whole step was 8e-14; the Armijo test then failed
+/// at random and the solve stalled at kkt 1.8e-6 (tolerance 1e-6).
+fn merit_noise(model: &Model) -> f64 {
+    let rho_max = model.rho.iter().copied().fold(0.0, f64::max);
+    10.0 * f64::EPSILON * (model.hinges.len() as f64).sqrt() * rho_max
 }
 
 /// Whether an objective fell from `e_old` to `e_now` by more than `drop` relative to
