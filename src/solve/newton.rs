@@ -810,7 +810,7 @@ enum HvTarget {
 /// theta0) is the difference of two numbers near 1, so it carries an absolute error of about
 /// `f64::EPSILON rho_h` whatever its size, and the sum over N_h hinges one of about
 /// `EPSILON sqrt(N_h) rho_max`; ten times that. Measured on the first step of the Psi = 1 pore
-/// pathway at (R0/a)^2 = 592.4 (E/rho_ex 0.107, 25839 hinges): the merit's change along the
+/// pathway at (R0/a)^2 = 592.4 (E/rho_ex 0.107, 25872 hinges): the merit's change along the
 /// Newton direction scattered by +-2e-13 for step lengths down to 1e-7, against 3.6e-13 here,
 /// while the model's predicted decrease of the whole step was 8e-14; the Armijo test then failed
 /// at random and the solve stalled at kkt 1.8e-6 (tolerance 1e-6).
