@@ -724,8 +724,12 @@ fn run(cli: Cli) -> Result<()> {
             }
             if let Some(m) = &results.min_volume {
                 println!(
-                    "minimum volume: dv = {} (V/V0 = {}), {} extra steps, stopped by {:?} (last step {:.2e})",
-                    m.dv_min, m.v_min_over_v0, m.extra_steps, m.stopped_by, m.last_step
+                    "minimum volume: dv = {} (V/V0 = {}), {} extra steps, stopped by {:?}: {}",
+                    m.dv_min,
+                    m.v_min_over_v0,
+                    m.extra_steps,
+                    m.stopped_by,
+                    m.why_stopped()
                 );
             }
         }

@@ -214,6 +214,39 @@ pub struct MinVolumeReport {
     pub probes: Vec<Probe>,
 }
 
+impl MinVolumeReport {
+    /// Why the search ended, in words for logs and tables. Only `MinStep` ends on a step that
+    /// did not converge; `MaxDv` ends at the search's volume cap (a failed probe before it may
+    /// have halved the step, and is in `probes`).
+    pub fn why_stopped(&self) -> String {
+        let condition = self.condition.as_deref().unwrap_or("-");
+        match self.stopped_by {
+            MinVolumeStop::MinStep => match self.probes.last() {
+                Some(p) => format!(
+                    "the step of {:.2e} to Delta V/V0 = {} did not converge ({:?}, kkt {:.1e}) \
+                     and a step of {:.2e} is below the smallest allowed",
+                    p.step, p.dv, p.stop, p.kkt, self.last_step
+                ),
+                None => format!(
+                    "a step of {:.2e} is below the smallest allowed",
+                    self.last_step
+                ),
+            },
+            MinVolumeStop::MaxDv => format!(
+                "the next step of {:.2e} would pass the search's largest Delta V/V0",
+                self.last_step
+            ),
+            MinVolumeStop::SweepFailed => {
+                "the requested sweep ended unconverged, so the search did not start".into()
+            }
+            MinVolumeStop::Condition => format!("the end condition held: {condition}"),
+            MinVolumeStop::Rejected => {
+                format!("the next converged shape was rejected: {condition}")
+            }
+        }
+    }
+}
+
 impl Default for PathwayOptions {
     fn default() -> Self {
         PathwayOptions {
@@ -855,6 +888,42 @@ mod tests {
     use super::*;
     use crate::aperture::{ApertureSpec, Psi};
     use crate::study::{rest_mesh, MeshInput};
+
+    /// Only a search that ran out of step length is described as ending on an unconverged step;
+    /// one stopped by the volume cap says so, even after a failed probe halved its step.
+    #[test]
+    fn the_stop_reason_names_the_cap_or_the_failed_step() {
+        let probe = Probe {
+            dv: 0.95,
+            step: 0.05,
+            stop: crate::solve::Stop::Stalled,
+            kkt: 3e-3,
+            vol_err: 0.0,
+        };
+        let mut m = MinVolumeReport {
+            dv_min: 0.9,
+            v_min_over_v0: 0.1,
+            last_step: 0.025,
+            stopped_by: MinVolumeStop::MaxDv,
+            condition: None,
+            extra_steps: 12,
+            probes: vec![probe],
+        };
+        let cap = m.why_stopped();
+        assert!(
+            cap.contains("would pass") && !cap.contains("did not converge"),
+            "{cap}"
+        );
+        m.stopped_by = MinVolumeStop::MinStep;
+        let failed = m.why_stopped();
+        assert!(
+            failed.contains("to Delta V/V0 = 0.95 did not converge (Stalled"),
+            "{failed}"
+        );
+        m.stopped_by = MinVolumeStop::Condition;
+        m.condition = Some("the colpi closed".into());
+        assert!(m.why_stopped().ends_with("the colpi closed"));
+    }
 
     /// A tricolpate (A_ap/A0 = 1/3, pole-to-pole colpi) model on a coarse sphere.
     fn tricolpate(r2: f64, gamma: f64, f: f64) -> Model {

@@ -1119,9 +1119,11 @@ fn summarize(
     let mut notes: Vec<String> = Vec::new();
     if let Some(m) = &path.min_volume {
         notes.push(format!(
-            "smallest volume reached: Delta V/V0 = {} ({} extra steps, stopped by {:?}: the \
-             next step of {:.2e} did not converge)",
-            m.dv_min, m.extra_steps, m.stopped_by, m.last_step
+            "smallest volume reached: Delta V/V0 = {} ({} extra steps, stopped by {:?}: {})",
+            m.dv_min,
+            m.extra_steps,
+            m.stopped_by,
+            m.why_stopped()
         ));
     }
     let buckled_at = checks
