@@ -1583,21 +1583,23 @@ pub fn run_subset(
 
 /// Run `first` and then `rest` with one worker per rayon thread, each item one task: a worker
 /// takes the next `first` item if any is left, else the first `rest` item whose key no
-/// unfinished `first` item has (waiting while none is ready). So the items of `rest` that
-/// depend on a `first` item of their key (the seed of their gamma) start as soon as that one is
-/// finished, not when all of `first` is. After an error no task is started; the first error is
+/// unreleased `first` item has (waiting while none is ready). A `first` item is released when
+/// its task calls the `release` callback it is given (once what its dependents need exists)
+/// or, at the latest, when its task ends. So the items of `rest` that depend on a `first` item
+/// of their key (the seed of their gamma) start as soon as that one has handed its seed on,
+/// not when all of `first` is done. After an error no task is started; the first error is
 /// returned once the running tasks are finished.
 fn run_keyed<P: Sync>(
     first: &[&P],
     rest: &[&P],
     key: impl Fn(&P) -> u64 + Sync,
-    do_first: impl Fn(&P) -> Result<()> + Sync,
+    do_first: impl Fn(&P, &dyn Fn()) -> Result<()> + Sync,
     do_rest: impl Fn(&P) -> Result<()> + Sync,
 ) -> Result<()> {
     struct Queue<'a, P> {
         first: std::collections::VecDeque<&'a P>,
         rest: Vec<&'a P>,
-        /// Keys with a `first` item not yet finished, with their count.
+        /// Keys with a `first` item not yet released, with their count.
         pending: std::collections::HashMap<u64, usize>,
         failed: bool,
     }
@@ -1632,22 +1634,38 @@ fn run_keyed<P: Sync>(
             q = ready.wait(q).expect("task queue");
         }
     };
+    // Release a `first` item's key (once per task: `released`).
+    let release = |p: &P, released: &std::cell::Cell<bool>| {
+        if released.replace(true) {
+            return;
+        }
+        let mut q = queue.lock().expect("task queue");
+        let k = key(p);
+        if let Some(n) = q.pending.get_mut(&k) {
+            *n -= 1;
+            if *n == 0 {
+                q.pending.remove(&k);
+            }
+        }
+        drop(q);
+        ready.notify_all();
+    };
     let work = || {
         while let Some((p, is_first)) = next() {
-            let outcome = if is_first { do_first(p) } else { do_rest(p) };
-            let mut q = queue.lock().expect("task queue");
-            if is_first {
-                let k = key(p);
-                if let Some(n) = q.pending.get_mut(&k) {
-                    *n -= 1;
-                    if *n == 0 {
-                        q.pending.remove(&k);
-                    }
-                }
-            }
+            let released = std::cell::Cell::new(false);
+            let outcome = if is_first {
+                do_first(p, &|| release(p, &released))
+            } else {
+                do_rest(p)
+            };
+            // A failure is recorded before the key is released, so that no dependent of a
+            // failed item starts.
             if let Err(e) = outcome {
-                q.failed = true;
+                queue.lock().expect("task queue").failed = true;
                 error.lock().expect("task error").get_or_insert(e);
+            }
+            if is_first {
+                release(p, &released);
             }
             ready.notify_all();
         }
@@ -1698,11 +1716,12 @@ fn solve_points(
         Ok(s)
     };
     // The smallest-f point at a gamma makes the seed of the others at that gamma, so a
-    // larger-f point can start once that one is finished, not only when the whole smallest-f
-    // row is: one long seed point (gamma = 300, say) would otherwise leave the other core idle
-    // (`run_keyed`; each point one task, as a point costs minutes).
+    // larger-f point can start once that one has handed its seed on (early in its forward
+    // sweep), not only when the whole smallest-f row is: one long seed point (gamma = 300, say)
+    // would otherwise leave the other core idle (`run_keyed`; each point one task, as a point
+    // costs minutes).
     let gamma_key = |p: &PointSpec| p.gamma.to_bits();
-    let first_point = |p: &PointSpec| -> Result<()> {
+    let first_point = |p: &PointSpec, release: &dyn Fn()| -> Result<()> {
         let cached_point = cached(plan, p).is_some();
         let needs = need_seed(p);
         let reused = match (cached_point, needs) {
@@ -1727,13 +1746,25 @@ fn solve_points(
                 progress(&p.name(), None, k, total);
                 seed
             }
-            None => {
-                let s = solve_one(p, None)?;
+            None if needs => {
+                // The seed is the forward shape at `symmetric_from`, a prefix of the point's
+                // own forward sweep ([`Sweep::seed`]): made first and handed on, so that the
+                // larger-f points at this gamma run beside the rest of this point's search
+                // instead of after it (the gamma = 300 seed point alone takes hours).
+                let s = sweep.seed(p)?;
                 if let Some(x) = &s {
                     write_seed(&sweep, plan, p, x)?;
+                    seeds
+                        .lock()
+                        .expect("seed map")
+                        .insert(gamma_key(p), x.clone());
                 }
-                s
+                release();
+                let again = solve_one(p, None)?;
+                debug_assert_eq!(again, s, "{}: the seed is a prefix of the sweep", p.name());
+                return Ok(());
             }
+            None => solve_one(p, None)?,
         };
         if let Some(x) = s {
             seeds.lock().expect("seed map").insert(gamma_key(p), x);
@@ -2465,7 +2496,7 @@ symmetric = false
                 &first,
                 &rest,
                 |p| p.0,
-                |p| {
+                |p, _| {
                     note(p.1, "start");
                     if p.1 == slow.1 {
                         std::thread::sleep(std::time::Duration::from_millis(300));
@@ -2502,7 +2533,7 @@ symmetric = false
                 &first,
                 &rest,
                 |p| p.0,
-                |p| {
+                |p, _| {
                     ran.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
                     if p.1 == quick.1 {
                         Err(Error::Numerical("deliberate".into()))
@@ -2519,6 +2550,42 @@ symmetric = false
         assert!(matches!(failed, Err(Error::Numerical(_))), "{failed:?}");
         // Key 2's dependents never start once its seed failed.
         assert!(ran.into_inner() <= 3);
+
+        // A seed task that releases its key early (its seed made, the rest of its work still
+        // running): the dependent starts and ends while the seed task is still at work.
+        let log = std::sync::Mutex::new(Vec::<(u64, &'static str)>::new());
+        let note = |id: u64, what| log.lock().unwrap().push((id, what));
+        let first: Vec<&(u64, u64)> = vec![&slow];
+        let rest: Vec<&(u64, u64)> = vec![&dependents[0]];
+        pool.install(|| {
+            run_keyed(
+                &first,
+                &rest,
+                |p| p.0,
+                |p, release| {
+                    note(p.1, "start");
+                    std::thread::sleep(std::time::Duration::from_millis(50));
+                    note(p.1, "released");
+                    release();
+                    // A second call is a no-op (the key is released once).
+                    release();
+                    std::thread::sleep(std::time::Duration::from_millis(300));
+                    note(p.1, "end");
+                    Ok(())
+                },
+                |p| {
+                    note(p.1, "start");
+                    note(p.1, "end");
+                    Ok(())
+                },
+            )
+        })
+        .unwrap();
+        let log = log.into_inner().unwrap();
+        let at = |id: u64, what: &str| log.iter().position(|e| *e == (id, what)).unwrap();
+        assert_eq!(log.len(), 5, "{log:?}");
+        assert!(at(10, "start") > at(slow.1, "released"), "{log:?}");
+        assert!(at(10, "end") < at(slow.1, "end"), "{log:?}");
     }
 
     #[test]
