@@ -2473,34 +2473,24 @@ symmetric = false
         let _ = std::fs::remove_dir_all(&dir);
     }
 
-    /// A whole (tiny) diagram: every point converges, is classified, the CSVs are complete and
-    /// finite, and a second run recomputes nothing.
-    /// The scheduler of `solve_points`: on two threads a dependent task waits for the first
-    /// task of its key and no longer; a task of another key runs meanwhile; an error stops
-    /// the hand-out of tasks and is returned.
-    #[test]
-    fn dependent_points_start_when_their_seed_point_is_done() {
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(2)
-            .build()
-            .unwrap();
-        // (key, id): the first items are the seed points, of keys 1 and 2.
-        let (slow, quick) = ((1u64, 0u64), (2, 1));
-        let dependents = [(1u64, 10u64), (2, 11), (2, 12)];
-        let first: Vec<&(u64, u64)> = vec![&slow, &quick];
-        let rest: Vec<&(u64, u64)> = dependents.iter().collect();
+    /// Run `run_keyed` on two threads with tasks that log their start and end; a `first`
+    /// task runs `body(id, note, release)` in between. Returns the log.
+    fn keyed_log(
+        pool: &rayon::ThreadPool,
+        first: &[&(u64, u64)],
+        rest: &[&(u64, u64)],
+        body: impl Fn(u64, &dyn Fn(&'static str), &dyn Fn()) + Sync,
+    ) -> Vec<(u64, &'static str)> {
         let log = std::sync::Mutex::new(Vec::<(u64, &'static str)>::new());
         let note = |id: u64, what| log.lock().unwrap().push((id, what));
         pool.install(|| {
             run_keyed(
-                &first,
-                &rest,
+                first,
+                rest,
                 |p| p.0,
-                |p, _| {
+                |p, release| {
                     note(p.1, "start");
-                    if p.1 == slow.1 {
-                        std::thread::sleep(std::time::Duration::from_millis(300));
-                    }
+                    body(p.1, &|what| note(p.1, what), release);
                     note(p.1, "end");
                     Ok(())
                 },
@@ -2512,20 +2502,61 @@ symmetric = false
             )
         })
         .unwrap();
-        let log = log.into_inner().unwrap();
-        let at = |id: u64, what: &str| log.iter().position(|e| *e == (id, what)).unwrap();
+        log.into_inner().unwrap()
+    }
+
+    /// The scheduler of `solve_points`: on two threads a dependent task waits for the first
+    /// task of its key and no longer (until it ends, or until it releases its key early); a
+    /// task of another key runs meanwhile; an error stops the hand-out of tasks and is
+    /// returned.
+    #[test]
+    fn dependent_points_start_when_their_seed_point_is_done() {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(2)
+            .build()
+            .unwrap();
+        // (key, id): the first items are the seed points, of keys 1 and 2.
+        let (slow, quick) = ((1u64, 0u64), (2, 1));
+        let dependents = [(1u64, 10u64), (2, 11), (2, 12)];
+        let first: Vec<&(u64, u64)> = vec![&slow, &quick];
+        let rest: Vec<&(u64, u64)> = dependents.iter().collect();
+        let log = keyed_log(&pool, &first, &rest, |id, _, _| {
+            if id == slow.1 {
+                std::thread::sleep(std::time::Duration::from_millis(300));
+            }
+        });
+        let at = |log: &[(u64, &str)], id: u64, what: &str| {
+            log.iter().position(|e| *e == (id, what)).unwrap()
+        };
         assert_eq!(log.len(), 10, "every task ran once: {log:?}");
         assert!(
-            at(10, "start") > at(slow.1, "end"),
+            at(&log, 10, "start") > at(&log, slow.1, "end"),
             "waited for its seed: {log:?}"
         );
         for id in [11, 12] {
-            assert!(at(id, "start") > at(quick.1, "end"), "{log:?}");
+            assert!(at(&log, id, "start") > at(&log, quick.1, "end"), "{log:?}");
             assert!(
-                at(id, "end") < at(slow.1, "end"),
+                at(&log, id, "end") < at(&log, slow.1, "end"),
                 "not held up by key 1: {log:?}"
             );
         }
+
+        // A seed task that releases its key early (its seed made, the rest of its work still
+        // running): the dependent starts and ends while the seed task is still at work.
+        let log = keyed_log(&pool, &[&slow], &[&dependents[0]], |_, note, release| {
+            std::thread::sleep(std::time::Duration::from_millis(50));
+            note("released");
+            release();
+            // A second call is a no-op (the key is released once).
+            release();
+            std::thread::sleep(std::time::Duration::from_millis(300));
+        });
+        assert_eq!(log.len(), 5, "{log:?}");
+        assert!(
+            at(&log, 10, "start") > at(&log, slow.1, "released"),
+            "{log:?}"
+        );
+        assert!(at(&log, 10, "end") < at(&log, slow.1, "end"), "{log:?}");
 
         let ran = std::sync::atomic::AtomicUsize::new(0);
         let failed = pool.install(|| {
@@ -2550,44 +2581,10 @@ symmetric = false
         assert!(matches!(failed, Err(Error::Numerical(_))), "{failed:?}");
         // Key 2's dependents never start once its seed failed.
         assert!(ran.into_inner() <= 3);
-
-        // A seed task that releases its key early (its seed made, the rest of its work still
-        // running): the dependent starts and ends while the seed task is still at work.
-        let log = std::sync::Mutex::new(Vec::<(u64, &'static str)>::new());
-        let note = |id: u64, what| log.lock().unwrap().push((id, what));
-        let first: Vec<&(u64, u64)> = vec![&slow];
-        let rest: Vec<&(u64, u64)> = vec![&dependents[0]];
-        pool.install(|| {
-            run_keyed(
-                &first,
-                &rest,
-                |p| p.0,
-                |p, release| {
-                    note(p.1, "start");
-                    std::thread::sleep(std::time::Duration::from_millis(50));
-                    note(p.1, "released");
-                    release();
-                    // A second call is a no-op (the key is released once).
-                    release();
-                    std::thread::sleep(std::time::Duration::from_millis(300));
-                    note(p.1, "end");
-                    Ok(())
-                },
-                |p| {
-                    note(p.1, "start");
-                    note(p.1, "end");
-                    Ok(())
-                },
-            )
-        })
-        .unwrap();
-        let log = log.into_inner().unwrap();
-        let at = |id: u64, what: &str| log.iter().position(|e| *e == (id, what)).unwrap();
-        assert_eq!(log.len(), 5, "{log:?}");
-        assert!(at(10, "start") > at(slow.1, "released"), "{log:?}");
-        assert!(at(10, "end") < at(slow.1, "end"), "{log:?}");
     }
 
+    /// A whole (tiny) diagram: every point converges, is classified, the CSVs are complete and
+    /// finite, and a second run recomputes nothing.
     #[test]
     fn a_tiny_diagram_runs_and_resumes() {
         let dir = std::env::temp_dir().join(format!("pollen-phase-{}", std::process::id()));
