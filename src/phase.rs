@@ -29,7 +29,10 @@
 //!
 //! # Files
 //! `<data>/<scene>/<point>/point.json` per grid point (with its stamp: a point whose stamp is
-//! unchanged is not recomputed, so a killed sweep restarts where it stopped), its answer's shape
+//! unchanged is not recomputed, so a killed sweep restarts where it stopped), while a point is
+//! in progress the checkpoints of its finished branches in `<point>/partial/` (a point killed
+//! half-way resumes from its last finished branch, bit for bit; [`Sweep::solve_resumable`];
+//! not committed, removed when the point is done), its answer's shape
 //! `answer.ply` (not committed; the refinement's seeds: where one is gone, only the answer's
 //! own branch is redone, [`Sweep::answer`]), the smallest-f points' seed shapes `seed.ply` (not committed: where a larger-f point needs one
 //! that is gone, only the forward sweep to `symmetric_from` is redone, [`Sweep::seed`]), and, once
@@ -43,7 +46,7 @@ use crate::aperture::ApertureSpec;
 use crate::error::{Error, Result};
 use crate::mesh::{ply, Mesh, Region, Topology};
 use crate::model::{Material, Model};
-use crate::pathway::{self, round12, Pathway, PathwayOptions};
+use crate::pathway::{self, round12, Pathway, PathwayOptions, Step};
 use crate::rundir;
 use crate::scene::{NumOrStr, SceneMesh};
 use crate::solve::{SolverKind, Tolerances};
@@ -530,6 +533,11 @@ pub struct PointResult {
     /// Branches that could not be started, with the reason.
     pub skipped: Vec<String>,
     pub section: Vec<SectionPath>,
+    /// Branches read from the checkpoints of an interrupted solve of this point instead of
+    /// being solved again ([`Sweep::solve_resumable`]), each with the git revision of the
+    /// binary that solved it; empty (and absent from the file) for a point solved in one go.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub resumed: Vec<String>,
 }
 
 /// The analysis version of a result file written before results recorded it.
@@ -869,28 +877,63 @@ impl<'a> Sweep<'a> {
     /// Solve one point. `seed` is the smallest-f forward shape at `symmetric_from` for the same
     /// gamma (None at the smallest f itself).
     pub fn solve(&self, p: &PointSpec, seed: Option<&[f64]>) -> Result<Solved> {
+        self.solve_resumable(p, seed, None)
+    }
+
+    /// [`Sweep::solve`] with branch checkpoints in `checkpoint` (a point's directory): every
+    /// branch of the search, once finished, is written to `<checkpoint>/partial/`
+    /// ([`Checkpoint`]), and a branch found there with this point's stamp is read instead of
+    /// solved again. Each branch is its own pathway with a fresh solver, so a point resumed
+    /// after a kill has bit for bit the answer of an uninterrupted one; the resumed branches
+    /// are named in [`PointResult::resumed`] and their wall time is counted in the point's.
+    /// The caller removes the checkpoints once the point's result is written.
+    pub fn solve_resumable(
+        &self,
+        p: &PointSpec,
+        seed: Option<&[f64]>,
+        checkpoint: Option<&Path>,
+    ) -> Result<Solved> {
         let start = Instant::now();
         let ctx = self.ctx;
         let b = &ctx.branch;
         let dv = ctx.dv;
         let (top, j0, s0) = self.search_volumes();
         let model = self.model(p)?;
-        // Forward: every step's shape is kept for the C_n series.
-        let t = Instant::now();
-        let fwd = self.forward(&model, top)?;
-        let fwd_seconds = t.elapsed().as_secs_f64();
-        let cns: Vec<(pathway::Direction, f64, bool, f64)> = fwd
-            .steps
-            .par_iter()
-            .zip(&fwd.all_shapes)
-            .map(|(s, x)| {
-                let d = analyze::describe(&self.analyzer, "forward step", x)?;
-                Ok((s.direction, s.dv, s.report.converged, d.symmetry.cn))
-            })
-            .collect::<Result<_>>()?;
-        let floor = analyze::noise_floor(self.rest_cn, cns.iter().copied());
+        let ck = checkpoint.map(|d| Checkpoint::new(self, d, &stamp(ctx, p)));
+        let mut resumed: Vec<String> = Vec::new();
+        let mut resumed_seconds = 0.0;
+        // Forward: every step's shape is described for the C_n series; the shapes the search
+        // goes on from are kept.
+        let fwd = match ck.as_ref().and_then(Checkpoint::forward) {
+            Some((f, rev)) => {
+                resumed.push(format!("forward (git {rev})"));
+                resumed_seconds += f.seconds;
+                f
+            }
+            None => {
+                let t = Instant::now();
+                let path = self.forward(&model, top)?;
+                let cns: Vec<(pathway::Direction, f64, bool, f64)> = path
+                    .steps
+                    .par_iter()
+                    .zip(&path.all_shapes)
+                    .map(|(s, x)| {
+                        let d = analyze::describe(&self.analyzer, "forward step", x)?;
+                        Ok((s.direction, s.dv, s.report.converged, d.symmetry.cn))
+                    })
+                    .collect::<Result<_>>()?;
+                let f = Forward::of(&path, cns, &[dv, top, j0, s0], t.elapsed().as_secs_f64());
+                if let Some(c) = &ck {
+                    c.write_forward(&f)
+                        .unwrap_or_else(|e| c.not_written("forward", &e));
+                }
+                f
+            }
+        };
+        let fwd_seconds = fwd.seconds;
+        let floor = analyze::noise_floor(self.rest_cn, fwd.cns.iter().copied());
         let symmetry_breaking_dv =
-            analyze::symmetry_breaking_dv(cns.iter().map(|c| (c.0, c.1, c.3)), floor);
+            analyze::symmetry_breaking_dv(fwd.cns.iter().map(|c| (c.0, c.1, c.3)), floor);
         let mut candidates: Vec<Candidate> = Vec::new();
         let mut skipped: Vec<String> = Vec::new();
         // The furthest volume the forward sweep solved (it stops after repeated unconverged
@@ -901,13 +944,13 @@ impl<'a> Sweep<'a> {
             .filter(|s| s.report.converged)
             .map(|s| s.dv)
             .fold(0.0, f64::max);
-        match shape_at(&fwd, dv) {
-            Some(x) => Candidate::push(&mut candidates, "forward", &fwd, x, dv, fwd_seconds),
+        match fwd.shape_at(dv) {
+            Some(x) => Candidate::push(&mut candidates, "forward", &fwd.steps, x, dv, fwd_seconds),
             None => {
                 let (last, x) = fwd
                     .steps
                     .last()
-                    .zip(fwd.all_shapes.last())
+                    .zip(fwd.last.as_ref())
                     .ok_or_else(|| Error::Numerical(format!("{}: empty sweep", p.name())))?;
                 candidates.push(Candidate {
                     name: "forward".into(),
@@ -920,30 +963,60 @@ impl<'a> Sweep<'a> {
                 });
             }
         }
+        // A branch of the search: read from the checkpoint if it is there, else solved by
+        // `run` (its pathway, or None if it could not start) and checkpointed.
+        let mut branch = |name: &str,
+                          candidates: &mut Vec<Candidate>,
+                          skipped: &mut Vec<String>,
+                          run: &mut dyn FnMut(&mut Vec<String>) -> Option<Pathway>|
+         -> Result<()> {
+            if let Some((c, sk, rev)) = ck.as_ref().and_then(|c| c.branch(name)) {
+                resumed.push(format!("{name} (git {rev})"));
+                resumed_seconds += c.as_ref().map_or(0.0, |c| c.seconds);
+                skipped.extend(sk);
+                candidates.extend(c);
+                return Ok(());
+            }
+            let t = Instant::now();
+            let mut sk = Vec::new();
+            let path = run(&mut sk);
+            let mut found = Vec::new();
+            if let Some((path, (_, _, x))) =
+                path.as_ref().and_then(|p| Some(p).zip(p.shapes.first()))
+            {
+                Candidate::push(
+                    &mut found,
+                    name,
+                    &path.steps,
+                    x,
+                    dv,
+                    t.elapsed().as_secs_f64(),
+                );
+            }
+            let c = found.pop();
+            if let Some(ck) = &ck {
+                ck.write_branch(name, c.as_ref(), &sk)
+                    .unwrap_or_else(|e| ck.not_written(name, &e));
+            }
+            skipped.extend(sk);
+            candidates.extend(c);
+            Ok(())
+        };
         // Backward from the overshoot.
         if b.overshoot > 0.0 {
-            if let Some(x_top) = shape_at(&fwd, top) {
-                let t = Instant::now();
-                let back = self.backward_run(&model, x_top, &mut skipped);
-                if let Some((_, _, x)) = back.as_ref().and_then(|b| b.shapes.first()) {
-                    let back = back.as_ref().expect("some");
-                    let secs = t.elapsed().as_secs_f64();
-                    Candidate::push(&mut candidates, "backward", back, x, dv, secs);
-                }
+            if let Some(x_top) = fwd.shape_at(top) {
+                branch("backward", &mut candidates, &mut skipped, &mut |sk| {
+                    self.backward_run(&model, x_top, sk)
+                })?;
             }
         }
         // Jittered restarts.
         if b.jitter > 0.0 && b.jitter_span > 0.0 {
-            if let Some(x_j) = shape_at(&fwd, j0) {
+            if let Some(x_j) = fwd.shape_at(j0) {
                 for &sd in &b.jitter_seeds {
-                    let t = Instant::now();
-                    let name = jitter_name(sd);
-                    let jp = self.jitter_run(&model, x_j, sd, &mut skipped);
-                    if let Some((_, _, x)) = jp.as_ref().and_then(|j| j.shapes.first()) {
-                        let jp = jp.as_ref().expect("some");
-                        let secs = t.elapsed().as_secs_f64();
-                        Candidate::push(&mut candidates, &name, jp, x, dv, secs);
-                    }
+                    branch(&jitter_name(sd), &mut candidates, &mut skipped, &mut |sk| {
+                        self.jitter_run(&model, x_j, sd, sk)
+                    })?;
                 }
             }
         }
@@ -958,13 +1031,12 @@ impl<'a> Sweep<'a> {
         let forward_symmetric = described[0].1.symmetric;
         if b.symmetric && !forward_symmetric {
             if let Some(seed) = seed {
-                let t = Instant::now();
-                let sp = self.symmetric_run(&model, seed, &mut skipped);
-                if let Some((_, _, x)) = sp.as_ref().and_then(|p| p.shapes.first()) {
-                    let secs = t.elapsed().as_secs_f64();
-                    let sp = sp.as_ref().expect("some");
-                    Candidate::push(&mut candidates, "symmetric", sp, x, dv, secs);
-                    let d = analyze::describe(&self.analyzer, "symmetric", x)?;
+                let k = candidates.len();
+                branch("symmetric", &mut candidates, &mut skipped, &mut |sk| {
+                    self.symmetric_run(&model, seed, sk)
+                })?;
+                for c in &candidates[k..] {
+                    let d = analyze::describe(&self.analyzer, "symmetric", &c.x)?;
                     let cl = crate::analysis::classify_explained(&d, floor);
                     described.push((d, cl));
                 }
@@ -1023,11 +1095,13 @@ impl<'a> Sweep<'a> {
             branches,
             skipped,
             section: Vec::new(),
+            resumed: Vec::new(),
         };
         self.set_answer(&mut result, &model, best, &x_best)?;
-        result.seconds = start.elapsed().as_secs_f64();
+        result.seconds = start.elapsed().as_secs_f64() + resumed_seconds;
+        result.resumed = resumed;
         Ok(Solved {
-            seed: shape_at(&fwd, s0).cloned(),
+            seed: fwd.shape_at(s0).cloned(),
             answer: x_best,
             result,
         })
@@ -1233,7 +1307,14 @@ impl<'a> Sweep<'a> {
             return Ok(None);
         };
         let mut list = Vec::new();
-        Candidate::push(&mut list, name, &path, x, dv, t.elapsed().as_secs_f64());
+        Candidate::push(
+            &mut list,
+            name,
+            &path.steps,
+            x,
+            dv,
+            t.elapsed().as_secs_f64(),
+        );
         let Some(c) = list.pop() else {
             return Ok(None);
         };
@@ -1331,19 +1412,239 @@ struct Candidate {
 }
 
 impl Candidate {
-    /// Add the branch `name` of `path` with shape `x` at target `v` (if `path` solved `v`).
-    fn push(list: &mut Vec<Candidate>, name: &str, path: &Pathway, x: &[f64], v: f64, secs: f64) {
-        if let Some(s) = path.steps.iter().find(|s| (s.dv - v).abs() < 1e-9) {
+    /// Add the branch `name` of a pathway with `steps` and shape `x` at target `v` (if the
+    /// pathway solved `v`).
+    fn push(list: &mut Vec<Candidate>, name: &str, steps: &[Step], x: &[f64], v: f64, secs: f64) {
+        if let Some(s) = steps.iter().find(|s| (s.dv - v).abs() < 1e-9) {
             list.push(Candidate {
                 name: name.into(),
                 x: x.to_vec(),
                 converged: s.report.converged,
                 kkt: s.report.kkt,
                 vol_err: s.report.vol_err,
-                steps: path.steps.len(),
+                steps: steps.len(),
                 seconds: secs,
             });
         }
+    }
+}
+
+/// What the branch search keeps of a point's forward sweep: its steps, the C_n of every step's
+/// shape, the shapes at the volumes the search goes on from, and the last shape.
+#[derive(Clone, Debug)]
+struct Forward {
+    steps: Vec<Step>,
+    /// (direction, Delta V/V0, converged, C_n) per step.
+    cns: Vec<(pathway::Direction, f64, bool, f64)>,
+    /// (Delta V/V0, shape) at the kept volumes the sweep solved.
+    shapes: Vec<(f64, Vec<f64>)>,
+    last: Option<Vec<f64>>,
+    seconds: f64,
+}
+
+impl Forward {
+    /// Keep of `path` the shapes at `keep` (those it solved).
+    fn of(
+        path: &Pathway,
+        cns: Vec<(pathway::Direction, f64, bool, f64)>,
+        keep: &[f64],
+        seconds: f64,
+    ) -> Forward {
+        let mut shapes: Vec<(f64, Vec<f64>)> = Vec::new();
+        for &v in keep {
+            if shapes.iter().all(|(u, _)| (u - v).abs() >= 1e-9) {
+                if let Some(x) = shape_at(path, v) {
+                    shapes.push((v, x.clone()));
+                }
+            }
+        }
+        Forward {
+            steps: path.steps.clone(),
+            cns,
+            shapes,
+            last: path.all_shapes.last().cloned(),
+            seconds,
+        }
+    }
+
+    /// The kept shape at `v`, if the sweep solved it.
+    fn shape_at(&self, v: f64) -> Option<&Vec<f64>> {
+        self.shapes
+            .iter()
+            .find(|(u, _)| (u - v).abs() < 1e-9)
+            .map(|(_, x)| x)
+    }
+}
+
+/// The forward sweep's record in a checkpoint (`partial/forward.json`; the shapes beside it).
+#[derive(Serialize, Deserialize)]
+struct ForwardFile {
+    stamp: String,
+    git_revision: String,
+    seconds: f64,
+    steps: Vec<Step>,
+    cns: Vec<(pathway::Direction, f64, bool, f64)>,
+    /// The volumes of `partial/forward-<k>.ply`, k = 0, 1, ...
+    shapes: Vec<f64>,
+    /// Whether `partial/forward-last.ply` holds the last shape.
+    last: bool,
+}
+
+/// A finished branch's record in a checkpoint (`partial/<branch>.json`; its shape in
+/// `partial/<branch>.ply` when it reached the diagram's volume).
+#[derive(Serialize, Deserialize)]
+struct BranchFile {
+    stamp: String,
+    git_revision: String,
+    /// (converged, kkt, vol_err, steps, seconds) of the branch at the diagram's volume; None
+    /// when it did not get there (or could not start).
+    candidate: Option<(bool, f64, f64, usize, f64)>,
+    /// Why it could not start, if it could not ([`PointResult::skipped`]).
+    skipped: Vec<String>,
+}
+
+/// The branch checkpoints of one point in progress, in `<point>/partial/`: written as each
+/// branch of [`Sweep::solve_resumable`] finishes, read back only with the point's stamp and
+/// the sweep's faces (a checkpoint of another scene, mesh or version is ignored, as is an
+/// unreadable one: the branch is then solved again). JSON at full precision and binary PLY,
+/// so a resumed branch is bit for bit the one that was written.
+struct Checkpoint<'a> {
+    sweep: &'a Sweep<'a>,
+    dir: PathBuf,
+    stamp: String,
+}
+
+impl<'a> Checkpoint<'a> {
+    fn new(sweep: &'a Sweep<'a>, point: &Path, stamp: &str) -> Checkpoint<'a> {
+        Checkpoint {
+            sweep,
+            dir: point.join(PARTIAL_DIR),
+            stamp: stamp.to_string(),
+        }
+    }
+
+    /// A checkpoint that could not be written (a full disk, a non-finite number in a report)
+    /// costs only the resumption of that branch: said on stderr, and the solve goes on.
+    fn not_written(&self, branch: &str, e: &Error) {
+        eprintln!(
+            "warning: {}: checkpoint of the {branch} branch not written: {e}",
+            self.dir.display()
+        );
+    }
+
+    /// Write `v` as `name` atomically; a null is refused (a NaN) outside the optional fields
+    /// of the records (a step's contact distance, a branch's candidate).
+    fn write_json<T: Serialize>(&self, name: &str, v: &T) -> Result<()> {
+        std::fs::create_dir_all(&self.dir).map_err(|e| Error::io(&self.dir, e))?;
+        let path = self.dir.join(name);
+        let bytes = rundir::json_bytes_finite(&path, v, &["contact_min_distance_a", "candidate"])?;
+        rundir::write_atomic(&path, &bytes)
+    }
+
+    fn read_json<T: serde::de::DeserializeOwned>(&self, name: &str) -> Option<T> {
+        let text = std::fs::read_to_string(self.dir.join(name)).ok()?;
+        serde_json::from_str(&text).ok()
+    }
+
+    /// Write the forward record (shapes first, the JSON that names them last).
+    fn write_forward(&self, f: &Forward) -> Result<()> {
+        for (k, (_, x)) in f.shapes.iter().enumerate() {
+            write_shape_file(self.sweep, &self.dir, &format!("forward-{k}.ply"), x)?;
+        }
+        if let Some(x) = &f.last {
+            write_shape_file(self.sweep, &self.dir, "forward-last.ply", x)?;
+        }
+        self.write_json(
+            "forward.json",
+            &ForwardFile {
+                stamp: self.stamp.clone(),
+                git_revision: rundir::GIT_REV.into(),
+                seconds: f.seconds,
+                steps: f.steps.clone(),
+                cns: f.cns.clone(),
+                shapes: f.shapes.iter().map(|(v, _)| *v).collect(),
+                last: f.last.is_some(),
+            },
+        )
+    }
+
+    /// The forward record and the revision that wrote it, if there is a whole one.
+    fn forward(&self) -> Option<(Forward, String)> {
+        let r: ForwardFile = self.read_json("forward.json")?;
+        if r.stamp != self.stamp {
+            return None;
+        }
+        let mut shapes = Vec::new();
+        for (k, &v) in r.shapes.iter().enumerate() {
+            shapes.push((
+                v,
+                read_shape_file(self.sweep, &self.dir, &format!("forward-{k}.ply"))?,
+            ));
+        }
+        let last = match r.last {
+            true => Some(read_shape_file(self.sweep, &self.dir, "forward-last.ply")?),
+            false => None,
+        };
+        let f = Forward {
+            steps: r.steps,
+            cns: r.cns,
+            shapes,
+            last,
+            seconds: r.seconds,
+        };
+        Some((f, r.git_revision))
+    }
+
+    /// Write a finished branch (its shape first).
+    fn write_branch(&self, name: &str, c: Option<&Candidate>, skipped: &[String]) -> Result<()> {
+        if let Some(c) = c {
+            write_shape_file(self.sweep, &self.dir, &format!("{name}.ply"), &c.x)?;
+        }
+        self.write_json(
+            &format!("{name}.json"),
+            &BranchFile {
+                stamp: self.stamp.clone(),
+                git_revision: rundir::GIT_REV.into(),
+                candidate: c.map(|c| (c.converged, c.kkt, c.vol_err, c.steps, c.seconds)),
+                skipped: skipped.to_vec(),
+            },
+        )
+    }
+
+    /// A finished branch: its candidate (None if it did not reach the diagram's volume), its
+    /// skip reasons and the revision that solved it, if there is a whole record.
+    fn branch(&self, name: &str) -> Option<(Option<Candidate>, Vec<String>, String)> {
+        let r: BranchFile = self.read_json(&format!("{name}.json"))?;
+        if r.stamp != self.stamp {
+            return None;
+        }
+        let c = match r.candidate {
+            Some((converged, kkt, vol_err, steps, seconds)) => Some(Candidate {
+                name: name.into(),
+                x: read_shape_file(self.sweep, &self.dir, &format!("{name}.ply"))?,
+                converged,
+                kkt,
+                vol_err,
+                steps,
+                seconds,
+            }),
+            None => None,
+        };
+        Some((c, r.skipped, r.git_revision))
+    }
+}
+
+/// The directory of a point's branch checkpoints ([`Checkpoint`]), removed once the point's
+/// result is written.
+pub const PARTIAL_DIR: &str = "partial";
+
+/// Remove the branch checkpoints of the point in `dir` (once its result is written).
+pub fn remove_checkpoints(dir: &Path) -> Result<()> {
+    let d = dir.join(PARTIAL_DIR);
+    match std::fs::remove_dir_all(&d) {
+        Ok(()) => Ok(()),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(()),
+        Err(e) => Err(Error::io(&d, e)),
     }
 }
 
@@ -1707,9 +2008,10 @@ fn solve_points(
             result: r,
             seed: s,
             answer,
-        } = sweep.solve(p, seed.as_deref())?;
+        } = sweep.solve_resumable(p, seed.as_deref(), Some(&point_dir(plan, p)))?;
         write_shape_file(&sweep, &point_dir(plan, p), ANSWER_FILE, &answer)?;
         write_point(plan, p, &r)?;
+        remove_checkpoints(&point_dir(plan, p))?;
         computed.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
         let k = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
         progress(&p.name(), Some(&r), k, total);
@@ -2583,14 +2885,12 @@ symmetric = false
         assert!(ran.into_inner() <= 3);
     }
 
-    /// A whole (tiny) diagram: every point converges, is classified, the CSVs are complete and
-    /// finite, and a second run recomputes nothing.
-    #[test]
-    fn a_tiny_diagram_runs_and_resumes() {
-        let dir = std::env::temp_dir().join(format!("pollen-phase-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        let text = r#"
-name = "phase_tiny"
+    /// A tricolpate scene on a coarse mesh (Delta V/V0 = 0.15 in steps of 0.05, gamma = 1000,
+    /// the grid's f values `f`, a TOML array) with the whole branch search.
+    fn tiny_scene(name: &str, f: &str) -> PhaseScene {
+        let text = format!(
+            r#"
+name = "{name}"
 [mesh]
 r2 = 60.0
 [phase]
@@ -2598,15 +2898,98 @@ n = 3
 dv = 0.15
 dv_step = 0.05
 [grid]
-f = [0.1, 0.5]
+f = {f}
 gamma = [1000]
 [branch]
 overshoot = 0.05
 jitter_span = 0.05
 jitter_seeds = [1]
 symmetric_from = 0.1
-"#;
-        let s: PhaseScene = toml::from_str(text).unwrap();
+"#
+        );
+        toml::from_str(&text).unwrap()
+    }
+
+    /// A point interrupted after some of its branches resumes from their checkpoints: with
+    /// every branch checkpointed nothing is solved again, with one gone only that one is, and
+    /// either way the result (answer shape, branches, energies) is bit for bit that of a solve
+    /// in one go; a checkpoint of another stamp is not used; `run` leaves no checkpoint behind.
+    #[test]
+    fn an_interrupted_point_resumes_from_its_branch_checkpoints() {
+        let dir = std::env::temp_dir().join(format!("pollen-phase-ck-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let s = tiny_scene("phase_ck", "[0.1]");
+        let plan = s.plan(Path::new("ck.toml"), false, &dir).unwrap();
+        let sweep = Sweep::new(&plan.ctx).unwrap();
+        let p = &plan.points[0];
+        let pd = point_dir(&plan, p);
+        let once = sweep.solve(p, None).unwrap();
+        assert!(once.result.resumed.is_empty());
+        // What must not differ between a solve in one go and a resumed one.
+        let same = |a: &Solved, b: &Solved| {
+            assert_eq!(a.answer, b.answer, "answer shape");
+            assert_eq!(a.seed, b.seed, "seed shape");
+            let names = |r: &PointResult| -> Vec<(String, f64, bool)> {
+                r.branches
+                    .iter()
+                    .map(|b| (b.name.clone(), b.energy, b.converged))
+                    .collect()
+            };
+            assert_eq!(names(&a.result), names(&b.result));
+            assert_eq!(
+                (a.result.energy, &a.result.branch, a.result.regime),
+                (b.result.energy, &b.result.branch, b.result.regime)
+            );
+            assert_eq!(a.result.symmetry_breaking_dv, b.result.symmetry_breaking_dv);
+            assert_eq!(a.result.skipped, b.result.skipped);
+        };
+        let written = sweep.solve_resumable(p, None, Some(&pd)).unwrap();
+        same(&once, &written);
+        assert!(written.result.resumed.is_empty(), "nothing to resume yet");
+        let partial = pd.join(PARTIAL_DIR);
+        for f in ["forward.json", "backward.json", "jitter-1.json"] {
+            assert!(partial.join(f).exists(), "{f} checkpointed");
+        }
+        // Killed after every branch (before the point's result was written).
+        let all = sweep.solve_resumable(p, None, Some(&pd)).unwrap();
+        same(&once, &all);
+        let kinds: Vec<&str> = all
+            .result
+            .resumed
+            .iter()
+            .map(|r| r.split(' ').next().unwrap())
+            .collect();
+        assert_eq!(kinds, ["forward", "backward", "jitter-1"]);
+        // Killed during the backward branch: it alone is solved again (and checkpointed).
+        std::fs::remove_file(partial.join("backward.json")).unwrap();
+        let some = sweep.solve_resumable(p, None, Some(&pd)).unwrap();
+        same(&once, &some);
+        assert_eq!(some.result.resumed.len(), 2, "{:?}", some.result.resumed);
+        assert!(partial.join("backward.json").exists());
+        // A checkpoint of another stamp (another scene or version) is not used.
+        let fwd = partial.join("forward.json");
+        let t = std::fs::read_to_string(&fwd).unwrap();
+        std::fs::write(&fwd, t.replace(&stamp(&plan.ctx, p), "another-stamp")).unwrap();
+        let other = sweep.solve_resumable(p, None, Some(&pd)).unwrap();
+        same(&once, &other);
+        assert!(other
+            .result
+            .resumed
+            .iter()
+            .all(|r| !r.starts_with("forward")));
+        // A diagram run removes a finished point's checkpoints.
+        run(Path::new("ck.toml"), &plan, |_, _, _, _| {}).unwrap();
+        assert!(pd.join("point.json").exists() && !partial.exists());
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    /// A whole (tiny) diagram: every point converges, is classified, the CSVs are complete and
+    /// finite, and a second run recomputes nothing.
+    #[test]
+    fn a_tiny_diagram_runs_and_resumes() {
+        let dir = std::env::temp_dir().join(format!("pollen-phase-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let s = tiny_scene("phase_tiny", "[0.1, 0.5]");
         let plan = s.plan(Path::new("tiny.toml"), false, &dir).unwrap();
         let rep = run(Path::new("tiny.toml"), &plan, |_, _, _, _| {}).unwrap();
         assert_eq!((rep.points, rep.computed), (2, 2));
