@@ -913,6 +913,7 @@ impl<'a> Sweep<'a> {
             None => {
                 let t = Instant::now();
                 let path = self.forward(&model, top)?;
+                let seconds = t.elapsed().as_secs_f64();
                 let cns: Vec<(pathway::Direction, f64, bool, f64)> = path
                     .steps
                     .par_iter()
@@ -922,7 +923,7 @@ impl<'a> Sweep<'a> {
                         Ok((s.direction, s.dv, s.report.converged, d.symmetry.cn))
                     })
                     .collect::<Result<_>>()?;
-                let f = Forward::of(&path, cns, &[dv, top, j0, s0], t.elapsed().as_secs_f64());
+                let f = Forward::of(&path, cns, &[dv, top, j0, s0], seconds);
                 if let Some(c) = &ck {
                     c.write_forward(&f)
                         .unwrap_or_else(|e| c.not_written("forward", &e));
