@@ -15,7 +15,7 @@
 //! The local run ([`crate::phase::run`], rayon over points) and this path share every piece
 //! that decides a value: the points come from the same [`PhaseScene::plan`], a point's id *is*
 //! its stamp ([`phase::stamp`]: a hash of the context, (f, gamma) and the package version), every
-//! point is solved by the same [`Sweep::solve`] and written by the same
+//! point is solved by the same [`Sweep::solve_resumable`] and written by the same
 //! [`phase::write_point_file`], and the CSVs come from the same [`phase::write_outputs`]. So the
 //! merged CSV equals the local one value for value; only the `seconds` column (each point's
 //! wall time) and the provenance JSON's timings differ. Three things had to be carried over:
@@ -32,6 +32,11 @@
 //!   of chunks summed in a fixed order ([`crate::model::GRADIENT_CHUNKS`]), so results
 //!   are bit-identical on any thread count. The plan still records a count (`threads`,
 //!   default 2) and runs every task in a pool of that size: it sets the CPUs a task asks for.
+//! - **Checkpoints.** A point in progress keeps its finished branches in
+//!   `results/<id>/partial/` ([`Sweep::solve_resumable`], read back only with the point's
+//!   stamp, which is its id), so a task killed by its time limit resumes the point from its
+//!   last finished branch, bit for bit, when resubmitted; they are removed once the point's
+//!   result is written.
 //! - **Refinement.** A local `pollen run` ends with the neighbour continuation
 //!   ([`crate::refine`]); `collect` runs the same [`crate::refine::refine_dirs`] on the results
 //!   directories once every point is done (each point's `answer.ply` travels beside its
@@ -43,8 +48,9 @@
 //! waves in order), `logs/<job>_<task>.out` (Slurm's output), `results/<id>/status.json`
 //! ([`PointStatus`]: done or failed with its error; written last, so it marks a complete
 //! result), `results/<id>/point.json` (the [`PointResult`], as `data/<scene>/<point>/point.json`
-//! of a local run), `results/<id>/seed.ply` (smallest-f points), and from `collect`
-//! `<scene>.csv`, `<scene>_sections.csv` and `<scene>.json`, the same files as a local run's.
+//! of a local run), `results/<id>/seed.ply` (smallest-f points), `results/<id>/partial/`
+//! (the branch checkpoints of a point not finished), and from `collect` `<scene>.csv`,
+//! `<scene>_sections.csv` and `<scene>.json`, the same files as a local run's.
 
 use crate::error::{Error, Result};
 use crate::phase::{self, PhaseContext, PhasePlan, PhaseScene, PointResult, PointSpec, Sweep};
@@ -813,7 +819,7 @@ impl Run<'_> {
                     result: r,
                     seed: s,
                     answer,
-                } = sweep.solve(&p.spec(), seed.as_deref())?;
+                } = sweep.solve_resumable(&p.spec(), seed.as_deref(), Some(&rdir))?;
                 phase::write_shape_file(sweep, &rdir, phase::ANSWER_FILE, &answer)?;
                 // The local run keeps the seeds of the smallest-f points only; so does this.
                 let seed = match s.filter(|_| p.f == self.plan.context.f_seed) {
@@ -824,6 +830,7 @@ impl Run<'_> {
                     None => false,
                 };
                 phase::write_point_file(&rdir, &r)?;
+                phase::remove_checkpoints(&rdir)?;
                 Ok(seed)
             })
         });

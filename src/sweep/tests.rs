@@ -371,6 +371,26 @@ fn tasks_skip_done_points_and_collect_equals_the_local_run() {
     std::fs::remove_dir_all(result_dir(&dir, &id(2))).unwrap();
     assert_eq!(run_task(&dir, 2, &no, &|_| {}).unwrap().computed, names(2));
     assert_eq!(std::fs::read(&seed_ply).unwrap(), seed_before);
+    // Task 1's point killed after its branches were checkpointed, before its result was
+    // written (its directory holds only `partial/`): the rerun reads every branch back, solves
+    // none again, removes the checkpoints, and the merged CSV below still equals the local one.
+    let p1 = &plan.points[plan.tasks[1].points[0]];
+    let r1 = result_dir(&dir, &p1.id);
+    let (_, before) = done(&dir, p1).unwrap();
+    std::fs::remove_dir_all(&r1).unwrap();
+    let killed = Sweep::new(&plan.context).unwrap();
+    killed.solve_resumable(&p1.spec(), None, Some(&r1)).unwrap();
+    assert!(r1.join(phase::PARTIAL_DIR).is_dir() && !r1.join("point.json").exists());
+    assert_eq!(run_task(&dir, 1, &no, &|_| {}).unwrap().computed, names(1));
+    let (_, after) = done(&dir, p1).unwrap();
+    let kinds: Vec<&str> = after
+        .resumed
+        .iter()
+        .map(|r| r.split(' ').next().unwrap())
+        .collect();
+    let branches: Vec<&str> = before.branches.iter().map(|b| b.name.as_str()).collect();
+    assert_eq!(kinds, branches, "every branch read back, none solved again");
+    assert!(!r1.join(phase::PARTIAL_DIR).exists(), "checkpoints removed");
     let err = run_task(&dir, 4, &no, &|_| {}).unwrap_err().to_string();
     assert!(err.contains("outside the plan"), "{err}");
 
