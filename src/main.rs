@@ -1292,7 +1292,7 @@ fn refine_phase(
     let (rep, collected) = pollen::refine::refine(path, plan, rounds, progress)
         .with_context(|| format!("refining phase scene {}", path.display()))?;
     eprintln!(
-        "refine{}: {} solves in {} rounds, {:.1} s; {} answers lowered{}{}",
+        "refine{}: {} solves in {} rounds, {:.1} s; {}{}{}",
         if rep.cached {
             " (up to date: the refinement of these search results is on disk)"
         } else {
@@ -1301,7 +1301,7 @@ fn refine_phase(
         rep.solves,
         rep.rounds,
         rep.seconds,
-        rep.improved.len(),
+        rep.changes(),
         if rep.recovered.is_empty() {
             String::new()
         } else {
@@ -1322,7 +1322,12 @@ fn refine_phase(
         }
     );
     for (p, b, old, new) in &rep.improved {
-        eprintln!("  {p}: {old:.4} -> {new:.4} ({b})");
+        let why = if new >= old {
+            ", the earlier answer unconverged"
+        } else {
+            ""
+        };
+        eprintln!("  {p}: {old:.4} -> {new:.4} ({b}{why})");
     }
     println!("{}", collected.csv.display());
     Ok(())
@@ -1423,11 +1428,11 @@ fn collect(dir: &std::path::Path) -> Result<()> {
     );
     if let Some(r) = &rep.refined {
         println!(
-            "refine: {} solves in {} rounds, {:.1} s; {} answers lowered",
+            "refine: {} solves in {} rounds, {:.1} s; {}",
             r.solves,
             r.rounds,
             r.seconds,
-            r.improved.len()
+            r.changes()
         );
     }
     for g in &rep.gaps {

@@ -129,7 +129,9 @@ pub struct RefineReport {
     pub rounds: usize,
     /// Single solves started (one per point and neighbour tried).
     pub solves: usize,
-    /// Points whose answer changed: (point, new branch, old E/rho_ex, new E/rho_ex).
+    /// Points whose answer changed: (point, new branch, old E/rho_ex, new E/rho_ex). A
+    /// converged answer is replaced only by a lower one; an unconverged answer by any
+    /// admissible branch, so the new energy may be higher there ([`RefineReport::changes`]).
     pub improved: Vec<(String, String, f64, f64)>,
     /// Converged points without a usable answer shape (no `answer.ply`, or one whose energy
     /// does not match its point.json) that could not be recomputed either: they are refined but
@@ -147,6 +149,25 @@ pub struct RefineReport {
     pub continued: Vec<String>,
     /// Wall time of the refinement (s).
     pub seconds: f64,
+}
+
+impl RefineReport {
+    /// The changed answers in words: how many, how many of them lower, and how many higher
+    /// (each of those replaced an unconverged answer by a converged one: a converged answer
+    /// is replaced only by a lower one).
+    pub fn changes(&self) -> String {
+        let raised = self.improved.iter().filter(|c| c.3 >= c.2).count();
+        let n = self.improved.len();
+        if raised == 0 {
+            format!("{n} answers lowered")
+        } else {
+            format!(
+                "{n} answers changed ({} lowered; {raised} higher, each replacing an unconverged \
+                 answer)",
+                n - raised
+            )
+        }
+    }
 }
 
 /// One neighbour solve's outcome for a point.
@@ -643,6 +664,22 @@ mod tests {
         let mut crossing = branch(1.0, true);
         crossing.intersections = 2;
         assert!(!replaces((10.0, true), &crossing, tol));
+    }
+
+    /// The summary does not call a raised answer (an unconverged one replaced) lowered.
+    #[test]
+    fn the_summary_counts_raised_answers_apart() {
+        let change = |e0: f64, e1: f64| ("p".to_string(), "neighbour-q".to_string(), e0, e1);
+        let mut r = RefineReport {
+            improved: vec![change(10.0, 9.0), change(5.0, 5.5)],
+            ..Default::default()
+        };
+        assert_eq!(
+            r.changes(),
+            "2 answers changed (1 lowered; 1 higher, each replacing an unconverged answer)"
+        );
+        r.improved.pop();
+        assert_eq!(r.changes(), "1 answers lowered");
     }
 
     /// A round that retries one neighbour and adopts another: the adopted index still points
