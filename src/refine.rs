@@ -158,12 +158,13 @@ impl RefineReport {
     pub fn changes(&self) -> String {
         let raised = self.improved.iter().filter(|c| c.3 >= c.2).count();
         let n = self.improved.len();
+        let answers = if n == 1 { "answer" } else { "answers" };
         if raised == 0 {
-            format!("{n} answers lowered")
+            format!("{n} {answers} lowered")
         } else {
             format!(
-                "{n} answers changed ({} lowered; {raised} higher, each replacing an unconverged \
-                 answer)",
+                "{n} {answers} changed ({} lowered; {raised} higher, each replacing an \
+                 unconverged answer)",
                 n - raised
             )
         }
@@ -679,7 +680,13 @@ mod tests {
             "2 answers changed (1 lowered; 1 higher, each replacing an unconverged answer)"
         );
         r.improved.pop();
-        assert_eq!(r.changes(), "1 answers lowered");
+        assert_eq!(r.changes(), "1 answer lowered");
+        r.improved.push(change(5.0, 5.5));
+        r.improved.push(change(8.0, 7.0));
+        assert_eq!(
+            r.changes(),
+            "3 answers changed (2 lowered; 1 higher, each replacing an unconverged answer)"
+        );
     }
 
     /// A round that retries one neighbour and adopts another: the adopted index still points

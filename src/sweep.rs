@@ -18,7 +18,7 @@
 //! point is solved by the same [`Sweep::solve_resumable`] and written by the same
 //! [`phase::write_point_file`], and the CSVs come from the same [`phase::write_outputs`]. So the
 //! merged CSV equals the local one value for value; only the `seconds` column (each point's
-//! wall time) and the provenance JSON's timings differ. Three things had to be carried over:
+//! wall time) and the provenance JSON's timings differ. Four things had to be carried over:
 //! - **Seeds.** Where a point's forward shape is not C_n symmetric, its symmetric branch starts
 //!   from the smallest-f point's forward shape at the same gamma. The plan therefore puts the
 //!   smallest-f points in wave 0 and the others in wave 1 (`submit.sh` submits wave 1 after
