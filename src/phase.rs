@@ -2911,16 +2911,24 @@ symmetric_from = 0.1
         toml::from_str(&text).unwrap()
     }
 
+    /// `tiny_scene(name, f)` planned as the scene file `file` into the emptied scratch
+    /// directory `pollen-<tag>-<pid>`, returned with the plan.
+    fn tiny_plan(tag: &str, name: &str, f: &str, file: &str) -> (PathBuf, PhasePlan) {
+        let dir = std::env::temp_dir().join(format!("pollen-{tag}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let plan = tiny_scene(name, f)
+            .plan(Path::new(file), false, &dir)
+            .unwrap();
+        (dir, plan)
+    }
+
     /// A point interrupted after some of its branches resumes from their checkpoints: with
     /// every branch checkpointed nothing is solved again, with one gone only that one is, and
     /// either way the result (answer shape, branches, energies) is bit for bit that of a solve
     /// in one go; a checkpoint of another stamp is not used; `run` leaves no checkpoint behind.
     #[test]
     fn an_interrupted_point_resumes_from_its_branch_checkpoints() {
-        let dir = std::env::temp_dir().join(format!("pollen-phase-ck-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        let s = tiny_scene("phase_ck", "[0.1]");
-        let plan = s.plan(Path::new("ck.toml"), false, &dir).unwrap();
+        let (dir, plan) = tiny_plan("phase-ck", "phase_ck", "[0.1]", "ck.toml");
         let sweep = Sweep::new(&plan.ctx).unwrap();
         let p = &plan.points[0];
         let pd = point_dir(&plan, p);
@@ -2988,10 +2996,7 @@ symmetric_from = 0.1
     /// finite, and a second run recomputes nothing.
     #[test]
     fn a_tiny_diagram_runs_and_resumes() {
-        let dir = std::env::temp_dir().join(format!("pollen-phase-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        let s = tiny_scene("phase_tiny", "[0.1, 0.5]");
-        let plan = s.plan(Path::new("tiny.toml"), false, &dir).unwrap();
+        let (dir, plan) = tiny_plan("phase", "phase_tiny", "[0.1, 0.5]", "tiny.toml");
         let rep = run(Path::new("tiny.toml"), &plan, |_, _, _, _| {}).unwrap();
         assert_eq!((rep.points, rep.computed), (2, 2));
         let rows = read_csv(&rep.csv).unwrap();
