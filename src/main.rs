@@ -1100,10 +1100,10 @@ fn run_phase(
         b.set_prefix(scene.name.clone());
         b
     };
-    let progress = |name: &str, r: Option<&phase::PointResult>, k: usize, _: usize| {
+    let progress = |name: &str, event: phase::Progress, k: usize, _: usize| {
         bar.set_position(k as u64);
-        match r {
-            Some(r) => {
+        match event {
+            phase::Progress::Solved(r) => {
                 let line = format!(
                     "{name}: {} elongation {:.3} E {:.3} branches {} ({}){} {:.0} s",
                     r.regime,
@@ -1117,7 +1117,23 @@ fn run_phase(
                 bar.set_message(line.clone());
                 bar.suspend(|| eprintln!("  {line}"));
             }
-            None => bar.set_message(format!("{name}: up to date")),
+            phase::Progress::UpToDate => bar.set_message(format!("{name}: up to date")),
+            phase::Progress::Branch(b) if !quiet => {
+                let state = match b.converged {
+                    Some(true) => "converged",
+                    Some(false) => "UNCONVERGED",
+                    None => "without a shape at the volume",
+                };
+                let how = if b.resumed {
+                    " (read back from its checkpoint)"
+                } else {
+                    ""
+                };
+                let line = format!("{name}: {} branch {state}, {:.0} s{how}", b.name, b.seconds);
+                bar.set_message(line.clone());
+                bar.suspend(|| eprintln!("    {line}"));
+            }
+            phase::Progress::Branch(_) => {}
         }
     };
     if let Some(g) = gamma_min {

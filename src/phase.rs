@@ -893,6 +893,19 @@ impl<'a> Sweep<'a> {
         seed: Option<&[f64]>,
         checkpoint: Option<&Path>,
     ) -> Result<Solved> {
+        self.solve_reporting(p, seed, checkpoint, &|_| {})
+    }
+
+    /// [`Sweep::solve_resumable`] that calls `on_branch` as each branch of the search ends
+    /// (solved now or read back from a checkpoint), so that a point taking hours can say how
+    /// far it is.
+    pub fn solve_reporting(
+        &self,
+        p: &PointSpec,
+        seed: Option<&[f64]>,
+        checkpoint: Option<&Path>,
+        on_branch: &dyn Fn(BranchDone),
+    ) -> Result<Solved> {
         let start = Instant::now();
         let ctx = self.ctx;
         let b = &ctx.branch;
@@ -908,6 +921,7 @@ impl<'a> Sweep<'a> {
             Some((f, rev)) => {
                 resumed.push(format!("forward (git {rev})"));
                 resumed_seconds += f.seconds;
+                on_branch(BranchDone::of_forward(&f, dv, true));
                 f
             }
             None => {
@@ -928,6 +942,7 @@ impl<'a> Sweep<'a> {
                     c.write_forward(&f)
                         .unwrap_or_else(|e| c.not_written("forward", &e));
                 }
+                on_branch(BranchDone::of_forward(&f, dv, false));
                 f
             }
         };
@@ -974,6 +989,7 @@ impl<'a> Sweep<'a> {
             if let Some((c, sk, rev)) = ck.as_ref().and_then(|c| c.branch(name)) {
                 resumed.push(format!("{name} (git {rev})"));
                 resumed_seconds += c.as_ref().map_or(0.0, |c| c.seconds);
+                on_branch(BranchDone::of(name, c.as_ref(), true));
                 skipped.extend(sk);
                 candidates.extend(c);
                 return Ok(());
@@ -999,6 +1015,7 @@ impl<'a> Sweep<'a> {
                 ck.write_branch(name, c.as_ref(), &sk)
                     .unwrap_or_else(|e| ck.not_written(name, &e));
             }
+            on_branch(BranchDone::of(name, c.as_ref(), false));
             skipped.extend(sk);
             candidates.extend(c);
             Ok(())
@@ -1812,13 +1829,61 @@ pub fn read_shape_file(sweep: &Sweep, dir: &Path, name: &str) -> Option<Vec<f64>
 
 // ---- end of the point files shared with crate::sweep.
 
+/// What a diagram run reports about a point ([`run`], [`run_subset`]).
+#[derive(Debug)]
+pub enum Progress<'a> {
+    /// The point was solved now: its result.
+    Solved(&'a PointResult),
+    /// The point's stored result is up to date: nothing solved.
+    UpToDate,
+    /// One branch of the point's search has ended (the point goes on).
+    Branch(BranchDone),
+}
+
+/// A branch of a point's search that has ended ([`Sweep::solve_reporting`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct BranchDone {
+    /// The branch (`forward`, `backward`, `jitter-<seed>`, `symmetric`).
+    pub name: String,
+    /// Whether its solve converged at the diagram's volume; None if it has no shape there (it
+    /// stopped before, or could not start). Admissibility (no self-intersection) is judged
+    /// with the point's result.
+    pub converged: Option<bool>,
+    /// Its wall time in seconds (for one read back: that of the run that solved it).
+    pub seconds: f64,
+    /// Read back from a checkpoint rather than solved now.
+    pub resumed: bool,
+}
+
+impl BranchDone {
+    fn of(name: &str, c: Option<&Candidate>, resumed: bool) -> BranchDone {
+        BranchDone {
+            name: name.into(),
+            converged: c.map(|c| c.converged),
+            seconds: c.map_or(0.0, |c| c.seconds),
+            resumed,
+        }
+    }
+
+    fn of_forward(f: &Forward, dv: f64, resumed: bool) -> BranchDone {
+        let at = f.steps.iter().find(|s| (s.dv - dv).abs() < 1e-9);
+        BranchDone {
+            name: "forward".into(),
+            converged: at.map(|s| s.report.converged),
+            seconds: f.seconds,
+            resumed,
+        }
+    }
+}
+
 /// Run a phase diagram: every point not yet done (in parallel over points; the smallest-f
 /// points first, since they seed the symmetric branches), then the CSVs and the provenance.
-/// `progress` gets (point name, result or None if cached, done, total).
+/// `progress` gets (point name, what happened, points done, points in all); a point being
+/// solved reports each branch as it ends, then its result.
 pub fn run(
     scene_path: &Path,
     plan: &PhasePlan,
-    progress: impl Fn(&str, Option<&PointResult>, usize, usize) + Sync,
+    progress: impl Fn(&str, Progress, usize, usize) + Sync,
 ) -> Result<SweepReport> {
     let start = Instant::now();
     let total = plan.points.len();
@@ -1865,7 +1930,7 @@ pub fn run_subset(
     scene_path: &Path,
     plan: &PhasePlan,
     gamma_min: f64,
-    progress: impl Fn(&str, Option<&PointResult>, usize, usize) + Sync,
+    progress: impl Fn(&str, Progress, usize, usize) + Sync,
 ) -> Result<(usize, PartialReport)> {
     let points: Vec<PointSpec> = plan
         .points
@@ -1989,7 +2054,7 @@ fn run_keyed<P: Sync>(
 fn solve_points(
     plan: &PhasePlan,
     points: &[PointSpec],
-    progress: impl Fn(&str, Option<&PointResult>, usize, usize) + Sync,
+    progress: impl Fn(&str, Progress, usize, usize) + Sync,
 ) -> Result<usize> {
     let total = points.len();
     let done = std::sync::atomic::AtomicUsize::new(0);
@@ -2009,13 +2074,20 @@ fn solve_points(
             result: r,
             seed: s,
             answer,
-        } = sweep.solve_resumable(p, seed.as_deref(), Some(&point_dir(plan, p)))?;
+        } = sweep.solve_reporting(p, seed.as_deref(), Some(&point_dir(plan, p)), &|b| {
+            progress(
+                &p.name(),
+                Progress::Branch(b),
+                done.load(std::sync::atomic::Ordering::Relaxed),
+                total,
+            )
+        })?;
         write_shape_file(&sweep, &point_dir(plan, p), ANSWER_FILE, &answer)?;
         write_point(plan, p, &r)?;
         remove_checkpoints(&point_dir(plan, p))?;
         computed.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
         let k = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
-        progress(&p.name(), Some(&r), k, total);
+        progress(&p.name(), Progress::Solved(&r), k, total);
         Ok(s)
     };
     // The smallest-f point at a gamma makes the seed of the others at that gamma, so a
@@ -2046,7 +2118,7 @@ fn solve_points(
         let s = match reused {
             Some(seed) => {
                 let k = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
-                progress(&p.name(), None, k, total);
+                progress(&p.name(), Progress::UpToDate, k, total);
                 seed
             }
             None if needs => {
@@ -2077,7 +2149,7 @@ fn solve_points(
     let rest_point = |p: &PointSpec| -> Result<()> {
         if cached(plan, p).is_some() {
             let k = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
-            progress(&p.name(), None, k, total);
+            progress(&p.name(), Progress::UpToDate, k, total);
             return Ok(());
         }
         let seed = seeds.lock().expect("seed map").get(&gamma_key(p)).cloned();
@@ -2952,16 +3024,44 @@ symmetric_from = 0.1
             assert_eq!(a.result.symmetry_breaking_dv, b.result.symmetry_breaking_dv);
             assert_eq!(a.result.skipped, b.result.skipped);
         };
-        let written = sweep.solve_resumable(p, None, Some(&pd)).unwrap();
+        // The branches each solve reports as they end: (name, read back from a checkpoint).
+        let logged = |sweep: &Sweep| {
+            let events = std::cell::RefCell::new(Vec::new());
+            let s = sweep
+                .solve_reporting(p, None, Some(&pd), &|b: BranchDone| {
+                    events.borrow_mut().push(b);
+                })
+                .unwrap();
+            // What each event says of convergence is what the result records.
+            let events = events.into_inner();
+            let recorded: Vec<(String, Option<bool>)> = s
+                .result
+                .branches
+                .iter()
+                .map(|b| (b.name.clone(), Some(b.converged)))
+                .collect();
+            let said: Vec<(String, Option<bool>)> = events
+                .iter()
+                .map(|b| (b.name.clone(), b.converged))
+                .collect();
+            assert_eq!(said, recorded);
+            let events: Vec<(String, bool)> =
+                events.into_iter().map(|b| (b.name, b.resumed)).collect();
+            (s, events)
+        };
+        let branches = ["forward", "backward", "jitter-1"];
+        let (written, events) = logged(&sweep);
         same(&once, &written);
+        assert_eq!(events, branches.map(|b| (b.to_string(), false)));
         assert!(written.result.resumed.is_empty(), "nothing to resume yet");
         let partial = pd.join(PARTIAL_DIR);
         for f in ["forward.json", "backward.json", "jitter-1.json"] {
             assert!(partial.join(f).exists(), "{f} checkpointed");
         }
         // Killed after every branch (before the point's result was written).
-        let all = sweep.solve_resumable(p, None, Some(&pd)).unwrap();
+        let (all, events) = logged(&sweep);
         same(&once, &all);
+        assert_eq!(events, branches.map(|b| (b.to_string(), true)));
         let kinds: Vec<&str> = all
             .result
             .resumed
@@ -2971,8 +3071,13 @@ symmetric_from = 0.1
         assert_eq!(kinds, ["forward", "backward", "jitter-1"]);
         // Killed during the backward branch: it alone is solved again (and checkpointed).
         std::fs::remove_file(partial.join("backward.json")).unwrap();
-        let some = sweep.solve_resumable(p, None, Some(&pd)).unwrap();
+        let (some, events) = logged(&sweep);
         same(&once, &some);
+        assert_eq!(
+            events,
+            branches.map(|b| (b.to_string(), b != "backward")),
+            "only the backward branch solved again"
+        );
         assert_eq!(some.result.resumed.len(), 2, "{:?}", some.result.resumed);
         assert!(partial.join("backward.json").exists());
         // A checkpoint of another stamp (another scene or version) is not used.
