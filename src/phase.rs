@@ -921,7 +921,6 @@ impl<'a> Sweep<'a> {
             Some((f, rev)) => {
                 resumed.push(format!("forward (git {rev})"));
                 resumed_seconds += f.seconds;
-                on_branch(BranchDone::of_forward(&f, dv, true));
                 f
             }
             None => {
@@ -942,7 +941,6 @@ impl<'a> Sweep<'a> {
                     c.write_forward(&f)
                         .unwrap_or_else(|e| c.not_written("forward", &e));
                 }
-                on_branch(BranchDone::of_forward(&f, dv, false));
                 f
             }
         };
@@ -979,6 +977,11 @@ impl<'a> Sweep<'a> {
                 });
             }
         }
+        on_branch(BranchDone::of(
+            "forward",
+            candidates.first(),
+            !resumed.is_empty(),
+        ));
         // A branch of the search: read from the checkpoint if it is there, else solved by
         // `run` (its pathway, or None if it could not start) and checkpointed.
         let mut branch = |name: &str,
@@ -1861,16 +1864,6 @@ impl BranchDone {
             name: name.into(),
             converged: c.map(|c| c.converged),
             seconds: c.map_or(0.0, |c| c.seconds),
-            resumed,
-        }
-    }
-
-    fn of_forward(f: &Forward, dv: f64, resumed: bool) -> BranchDone {
-        let at = f.steps.iter().find(|s| (s.dv - dv).abs() < 1e-9);
-        BranchDone {
-            name: "forward".into(),
-            converged: at.map(|s| s.report.converged),
-            seconds: f.seconds,
             resumed,
         }
     }
