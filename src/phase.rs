@@ -977,10 +977,13 @@ impl<'a> Sweep<'a> {
                 });
             }
         }
+        // `resumed` names at most the forward sweep so far.
+        let fwd_resumed = !resumed.is_empty();
         on_branch(BranchDone::of(
             "forward",
             candidates.first(),
-            !resumed.is_empty(),
+            fwd_seconds,
+            fwd_resumed,
         ));
         // A branch of the search: read from the checkpoint if it is there, else solved by
         // `run` (its pathway, or None if it could not start) and checkpointed.
@@ -992,7 +995,8 @@ impl<'a> Sweep<'a> {
             if let Some((c, sk, rev)) = ck.as_ref().and_then(|c| c.branch(name)) {
                 resumed.push(format!("{name} (git {rev})"));
                 resumed_seconds += c.as_ref().map_or(0.0, |c| c.seconds);
-                on_branch(BranchDone::of(name, c.as_ref(), true));
+                let secs = c.as_ref().map_or(0.0, |c| c.seconds);
+                on_branch(BranchDone::of(name, c.as_ref(), secs, true));
                 skipped.extend(sk);
                 candidates.extend(c);
                 return Ok(());
@@ -1018,7 +1022,12 @@ impl<'a> Sweep<'a> {
                 ck.write_branch(name, c.as_ref(), &sk)
                     .unwrap_or_else(|e| ck.not_written(name, &e));
             }
-            on_branch(BranchDone::of(name, c.as_ref(), false));
+            on_branch(BranchDone::of(
+                name,
+                c.as_ref(),
+                t.elapsed().as_secs_f64(),
+                false,
+            ));
             skipped.extend(sk);
             candidates.extend(c);
             Ok(())
@@ -1852,18 +1861,19 @@ pub struct BranchDone {
     /// stopped before, or could not start). Admissibility (no self-intersection) is judged
     /// with the point's result.
     pub converged: Option<bool>,
-    /// Its wall time in seconds (for one read back: that of the run that solved it).
+    /// Its wall time in seconds (for one read back: that of the run that solved it, 0 if that
+    /// run left no shape at the volume).
     pub seconds: f64,
     /// Read back from a checkpoint rather than solved now.
     pub resumed: bool,
 }
 
 impl BranchDone {
-    fn of(name: &str, c: Option<&Candidate>, resumed: bool) -> BranchDone {
+    fn of(name: &str, c: Option<&Candidate>, seconds: f64, resumed: bool) -> BranchDone {
         BranchDone {
             name: name.into(),
             converged: c.map(|c| c.converged),
-            seconds: c.map_or(0.0, |c| c.seconds),
+            seconds,
             resumed,
         }
     }
