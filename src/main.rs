@@ -1119,17 +1119,7 @@ fn run_phase(
             }
             phase::Progress::UpToDate => bar.set_message(format!("{name}: up to date")),
             phase::Progress::Branch(b) if !quiet => {
-                let state = match b.converged {
-                    Some(true) => "converged",
-                    Some(false) => "UNCONVERGED",
-                    None => "without a shape at the volume",
-                };
-                let how = if b.resumed {
-                    " (read back from its checkpoint)"
-                } else {
-                    ""
-                };
-                let line = format!("{name}: {} branch {state}, {:.0} s{how}", b.name, b.seconds);
+                let line = format!("{name}: {b}");
                 bar.set_message(line.clone());
                 bar.suspend(|| eprintln!("    {line}"));
             }
@@ -1393,24 +1383,30 @@ fn plan_sweep(a: PlanArgs) -> Result<()> {
 
 /// `pollen run-task`: one array task; exits non-zero if a point failed.
 fn run_task(dir: &std::path::Path, index: usize, quiet: bool) -> Result<()> {
-    use pollen::sweep::{self, FailPoint, Outcome, TaskOptions, FAIL_ENV};
+    use pollen::sweep::{self, FailPoint, Outcome, TaskEvent, TaskOptions, FAIL_ENV};
     let opts = TaskOptions {
         fail: std::env::var(FAIL_ENV)
             .map(|v| FailPoint::parse_list(&v))
             .unwrap_or_default(),
     };
-    let rep = sweep::run_task(dir, index, &opts, &|st| match st.outcome {
-        Outcome::Done if !quiet => {
-            eprintln!("{} ({}): done in {:.1} s", st.point, st.id, st.seconds)
+    let rep = sweep::run_task(dir, index, &opts, &|event| match event {
+        TaskEvent::Branch { point, id, branch } if !quiet => {
+            eprintln!("  {point} ({id}): {branch}")
         }
-        Outcome::Done => {}
-        Outcome::Failed => eprintln!(
-            "{} ({}): FAILED after {:.1} s: {}",
-            st.point,
-            st.id,
-            st.seconds,
-            st.error.as_deref().unwrap_or("")
-        ),
+        TaskEvent::Branch { .. } => {}
+        TaskEvent::Point(st) => match st.outcome {
+            Outcome::Done if !quiet => {
+                eprintln!("{} ({}): done in {:.1} s", st.point, st.id, st.seconds)
+            }
+            Outcome::Done => {}
+            Outcome::Failed => eprintln!(
+                "{} ({}): FAILED after {:.1} s: {}",
+                st.point,
+                st.id,
+                st.seconds,
+                st.error.as_deref().unwrap_or("")
+            ),
+        },
     })
     .with_context(|| format!("task {index} of {}", dir.display()))?;
     if !quiet && !rep.skipped.is_empty() {

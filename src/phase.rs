@@ -1879,6 +1879,24 @@ impl BranchDone {
     }
 }
 
+/// The line a run prints for it: `forward branch converged, 10 s`, with `UNCONVERGED` or
+/// `without a shape at the volume` instead of `converged`, and `(read back from its
+/// checkpoint)` for one not solved now.
+impl std::fmt::Display for BranchDone {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let state = match self.converged {
+            Some(true) => "converged",
+            Some(false) => "UNCONVERGED",
+            None => "without a shape at the volume",
+        };
+        write!(f, "{} branch {state}, {:.0} s", self.name, self.seconds)?;
+        if self.resumed {
+            write!(f, " (read back from its checkpoint)")?;
+        }
+        Ok(())
+    }
+}
+
 /// Run a phase diagram: every point not yet done (in parallel over points; the smallest-f
 /// points first, since they seed the symmetric branches), then the CSVs and the provenance.
 /// `progress` gets (point name, what happened, points done, points in all); a point being

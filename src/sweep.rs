@@ -633,6 +633,20 @@ impl FailPoint {
     }
 }
 
+/// What [`run_task`] reports as it goes.
+#[derive(Clone, Copy, Debug)]
+pub enum TaskEvent<'a> {
+    /// One branch of a point's search has ended (the point goes on), as in a local run.
+    Branch {
+        /// The point's name and id.
+        point: &'a str,
+        id: &'a str,
+        branch: &'a phase::BranchDone,
+    },
+    /// A point is done or failed: its status, as written to `status.json`.
+    Point(&'a PointStatus),
+}
+
 /// Options of [`run_task`] beyond the plan.
 #[derive(Clone, Debug, Default)]
 pub struct TaskOptions {
@@ -712,12 +726,13 @@ fn catch<T>(f: impl FnOnce() -> Result<T>) -> std::result::Result<T, String> {
 /// in a rayon pool of the plan's thread count. A point that fails is recorded with its error
 /// and the task goes on to its next point; the report lists it (the binary then exits
 /// non-zero, so Slurm marks the task failed).
-/// `progress` sees every point's status as soon as it is written.
+/// `progress` sees each branch of a point as it ends and every point's status as soon as it
+/// is written.
 pub fn run_task(
     dir: &Path,
     index: usize,
     opts: &TaskOptions,
-    progress: &(dyn Fn(&PointStatus) + Sync),
+    progress: &(dyn Fn(TaskEvent) + Sync),
 ) -> Result<TaskReport> {
     let start = Instant::now();
     let plan = SweepPlan::read(dir)?;
@@ -751,7 +766,7 @@ struct Run<'a> {
     dir: &'a Path,
     plan: &'a SweepPlan,
     opts: &'a TaskOptions,
-    progress: &'a (dyn Fn(&PointStatus) + Sync),
+    progress: &'a (dyn Fn(TaskEvent) + Sync),
 }
 
 impl Run<'_> {
@@ -819,7 +834,13 @@ impl Run<'_> {
                     result: r,
                     seed: s,
                     answer,
-                } = sweep.solve_resumable(&p.spec(), seed.as_deref(), Some(&rdir))?;
+                } = sweep.solve_reporting(&p.spec(), seed.as_deref(), Some(&rdir), &|b| {
+                    (self.progress)(TaskEvent::Branch {
+                        point: &p.name,
+                        id: &p.id,
+                        branch: &b,
+                    })
+                })?;
                 phase::write_shape_file(sweep, &rdir, phase::ANSWER_FILE, &answer)?;
                 // The local run keeps the seeds of the smallest-f points only; so does this.
                 let seed = match s.filter(|_| p.f == self.plan.context.f_seed) {
@@ -944,7 +965,7 @@ impl Run<'_> {
         };
         let path = rdir.join(STATUS_FILE);
         rundir::write_atomic(&path, &rundir::json_bytes(&path, &st)?)?;
-        (self.progress)(&st);
+        (self.progress)(TaskEvent::Point(&st));
         Ok(())
     }
 }

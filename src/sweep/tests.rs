@@ -381,7 +381,18 @@ fn tasks_skip_done_points_and_collect_equals_the_local_run() {
     let killed = Sweep::new(&plan.context).unwrap();
     killed.solve_resumable(&p1.spec(), None, Some(&r1)).unwrap();
     assert!(r1.join(phase::PARTIAL_DIR).is_dir() && !r1.join("point.json").exists());
-    assert_eq!(run_task(&dir, 1, &no, &|_| {}).unwrap().computed, names(1));
+    let events = std::sync::Mutex::new(Vec::new());
+    let rerun = run_task(&dir, 1, &no, &|e| {
+        let line = match e {
+            TaskEvent::Branch { point, id, branch } => {
+                format!("{point} {id} {} {}", branch.name, branch.resumed)
+            }
+            TaskEvent::Point(st) => format!("{} {} {:?}", st.point, st.id, st.outcome),
+        };
+        events.lock().unwrap().push(line);
+    })
+    .unwrap();
+    assert_eq!(rerun.computed, names(1));
     let (_, after) = done(&dir, p1).unwrap();
     let kinds: Vec<&str> = after
         .resumed
@@ -390,6 +401,13 @@ fn tasks_skip_done_points_and_collect_equals_the_local_run() {
         .collect();
     let branches: Vec<&str> = before.branches.iter().map(|b| b.name.as_str()).collect();
     assert_eq!(kinds, branches, "every branch read back, none solved again");
+    // The task says so as it goes: each branch read back, in order, then the point done.
+    let said: Vec<String> = branches
+        .iter()
+        .map(|b| format!("{} {} {b} true", p1.name, p1.id))
+        .chain([format!("{} {} Done", p1.name, p1.id)])
+        .collect();
+    assert_eq!(events.into_inner().unwrap(), said);
     assert!(!r1.join(phase::PARTIAL_DIR).exists(), "checkpoints removed");
     let err = run_task(&dir, 4, &no, &|_| {}).unwrap_err().to_string();
     assert!(err.contains("outside the plan"), "{err}");
