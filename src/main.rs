@@ -1283,8 +1283,9 @@ fn refine_phase(
             point,
             from,
             branch: b,
+            resumed,
         } => eprintln!(
-            "  refine {point} from {from}: E {:.4}{} {} {:.0} s",
+            "  refine {point} from {from}: E {:.4}{} {} {:.0} s{}",
             b.energy,
             if pollen::phase::admissible(b) {
                 ""
@@ -1292,7 +1293,12 @@ fn refine_phase(
                 " (not admissible)"
             },
             b.regime,
-            b.seconds
+            b.seconds,
+            if resumed {
+                " (read back from its checkpoint)"
+            } else {
+                ""
+            }
         ),
     };
     let (rep, collected) = pollen::refine::refine(path, plan, rounds, progress)

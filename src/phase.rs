@@ -1383,10 +1383,19 @@ impl<'a> Sweep<'a> {
 
 /// What [`Sweep::min_volume`] found: the PointResult fields `min_volume_dv`,
 /// `min_volume_stop` and `min_volume_end` (all None where the continuation could not run).
-#[derive(Clone, Debug, Default)]
+/// Written (in the refinement's checkpoints) under the PointResult names, so the same fields
+/// may be null ([`RESULT_NULLABLE`]).
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
 pub struct MinVolumeRun {
+    #[serde(rename = "min_volume_dv")]
     pub dv: Option<f64>,
+    #[serde(rename = "min_volume_stop")]
     pub stop: Option<String>,
+    #[serde(
+        rename = "min_volume_end",
+        default,
+        skip_serializing_if = "Option::is_none"
+    )]
     pub end: Option<MinVolumeEnd>,
 }
 
@@ -1780,26 +1789,25 @@ pub fn write_point_file(dir: &Path, r: &PointResult) -> Result<()> {
     write_result_file(&dir.join("point.json"), r)
 }
 
+/// The fields of a [`PointResult`] (and of its parts) that may be null in a file.
+pub(crate) const RESULT_NULLABLE: &[&str] = &[
+    "energy_gap",
+    "symmetry_breaking_dv",
+    "min_volume_dv",
+    "min_volume_stop",
+    // Inside `min_volume_end`: no rule reason (the search's own limits ended it), an aperture
+    // without band vertices, no exine edge.
+    "condition",
+    "gap_a",
+    "opening_a",
+    "exine_strain_min",
+    "exine_strain_max",
+];
+
 /// Write a [`PointResult`] to `path` atomically (full precision; NaN refused outside the
 /// nullable keys): `point.json`, and the refinement's `refined.json`.
 pub fn write_result_file(path: &Path, r: &PointResult) -> Result<()> {
-    let bytes = rundir::json_bytes_finite(
-        path,
-        r,
-        &[
-            "energy_gap",
-            "symmetry_breaking_dv",
-            "min_volume_dv",
-            "min_volume_stop",
-            // Inside `min_volume_end`: no rule reason (the search's own limits ended it), an
-            // aperture without band vertices, no exine edge.
-            "condition",
-            "gap_a",
-            "opening_a",
-            "exine_strain_min",
-            "exine_strain_max",
-        ],
-    )?;
+    let bytes = rundir::json_bytes_finite(path, r, RESULT_NULLABLE)?;
     rundir::write_atomic(path, &bytes)
 }
 

@@ -73,11 +73,14 @@ pub enum Event<'a> {
         recovered: bool,
         seconds: f64,
     },
-    /// The neighbour solve of `point` from the answer of `from` ended as `branch`.
+    /// The neighbour solve of `point` from the answer of `from` ended as `branch`; `resumed`
+    /// if it was read back from the checkpoint of an interrupted refinement ([`Checkpoints`])
+    /// rather than solved now.
     Solve {
         point: &'a str,
         from: &'a str,
         branch: &'a Branch,
+        resumed: bool,
     },
 }
 
@@ -348,20 +351,33 @@ pub fn refine_dirs(
             .map(|&(i, j)| -> Result<_> {
                 let p = &points[i];
                 let r = results[i].as_ref().expect("task has a result");
-                let model = sweep.model(p)?;
-                let mut skipped = Vec::new();
                 let name = branch_name(&points[j]);
                 let x0 = answers[j].as_ref().expect("task source has an answer");
-                let solved = sweep.solve_from(&name, &model, x0, r.symmetry_floor, &mut skipped)?;
-                let tried = solved.map(|(mut branch, x)| {
-                    branch.seed_energy = results[j].as_ref().map(|q| q.energy);
+                let ck = Checkpoints::new(&sweep, &dirs[i], &r.stamp);
+                let key = ck.key(&name, x0, r.symmetry_floor);
+                let (tried, skipped, resumed) = match ck.read_solve(&name, &key) {
+                    Some((tried, skipped)) => (tried, skipped, true),
+                    None => {
+                        let model = sweep.model(p)?;
+                        let mut skipped = Vec::new();
+                        let solved =
+                            sweep.solve_from(&name, &model, x0, r.symmetry_floor, &mut skipped)?;
+                        let tried = solved.map(|(mut branch, x)| {
+                            branch.seed_energy = results[j].as_ref().map(|q| q.energy);
+                            Tried { branch, x }
+                        });
+                        ck.write_solve(&name, &key, tried.as_ref(), &skipped);
+                        (tried, skipped, false)
+                    }
+                };
+                if let Some(t) = &tried {
                     progress(Event::Solve {
                         point: &p.name(),
                         from: &points[j].name(),
-                        branch: &branch,
+                        branch: &t.branch,
+                        resumed,
                     });
-                    Tried { branch, x }
-                });
+                }
                 Ok((i, tried, skipped))
             })
             .collect::<Result<_>>()?;
@@ -402,6 +418,7 @@ pub fn refine_dirs(
         continue_changed(
             &sweep,
             points,
+            dirs,
             &mut results,
             &answers,
             &adopted,
@@ -437,16 +454,182 @@ pub fn refine_dirs(
     };
     let path = out.join(STAMP_FILE);
     crate::rundir::write_atomic(&path, &crate::rundir::json_bytes_finite(&path, &st, &[])?)?;
+    for d in dirs {
+        remove_checkpoints(d)?;
+    }
     Ok((report, results))
+}
+
+/// Directory of a point's refinement checkpoints ([`Checkpoints`]), removed once the
+/// refinement's stamp is written.
+pub const PARTIAL_DIR: &str = "refine-partial";
+
+/// Name of a minimum-volume continuation's checkpoint (and its part of the key).
+const MIN_VOLUME_NAME: &str = "min-volume";
+
+/// A finished neighbour solve in a checkpoint (`refine-partial/<branch>-<key>.json`; the shape
+/// in `<branch>-<key>.ply` when the solve gave a branch).
+#[derive(Serialize, Deserialize)]
+struct SolveFile {
+    key: String,
+    git_revision: String,
+    branch: Option<Branch>,
+    skipped: Vec<String>,
+}
+
+/// A finished minimum-volume continuation in a checkpoint (`refine-partial/min-volume-<key>.json`).
+#[derive(Serialize, Deserialize)]
+struct ContinuationFile {
+    key: String,
+    git_revision: String,
+    run: phase::MinVolumeRun,
+    skipped: Vec<String>,
+    seconds: f64,
+}
+
+/// The finished solves of one point's refinement in progress, in `<point>/refine-partial/`.
+///
+/// A refinement of a paper-resolution diagram takes about an hour and is Jacobi rounds whose
+/// results are written only at the end; without these, a refinement stopped half-way starts
+/// again from nothing. Every neighbour solve and every minimum-volume continuation is written
+/// as it ends, under a key of all it depends on: the point's stamp (scene, mesh, grid point,
+/// version), the solve's name, the exact bits of the shape it started from and the noise floor
+/// it was read against. A refinement run again on the same search results retraces the same
+/// rounds (they do not depend on the order or the thread count), meets the same keys and reads
+/// each finished solve back instead of solving it: it ends bit for bit where an uninterrupted
+/// one ends. A record of other inputs has another key and is ignored, as is an unreadable one
+/// (the solve is then done again). JSON at full precision and binary PLY.
+struct Checkpoints<'a> {
+    sweep: &'a Sweep<'a>,
+    dir: PathBuf,
+    stamp: String,
+}
+
+impl<'a> Checkpoints<'a> {
+    fn new(sweep: &'a Sweep<'a>, point: &Path, stamp: &str) -> Checkpoints<'a> {
+        Checkpoints {
+            sweep,
+            dir: point.join(PARTIAL_DIR),
+            stamp: stamp.to_string(),
+        }
+    }
+
+    /// The key of the solve `name` started from `x0` and read against `floor`.
+    fn key(&self, name: &str, x0: &[f64], floor: f64) -> String {
+        let bytes: Vec<u8> = x0.iter().flat_map(|v| v.to_le_bytes()).collect();
+        let shape = crate::render::fnv1a64(&bytes);
+        crate::scene::stamp_of(&format!(
+            "{}|{name}|{shape:016x}|{:016x}",
+            self.stamp,
+            floor.to_bits()
+        ))
+    }
+
+    /// A checkpoint that could not be written costs only that solve's resumption: said on
+    /// stderr, and the refinement goes on.
+    fn write_json<T: Serialize>(&self, file: &str, v: &T, nullable: &[&str]) {
+        let path = self.dir.join(file);
+        let written = std::fs::create_dir_all(&self.dir)
+            .map_err(|e| Error::io(&self.dir, e))
+            .and_then(|()| crate::rundir::json_bytes_finite(&path, v, nullable))
+            .and_then(|bytes| crate::rundir::write_atomic(&path, &bytes));
+        if let Err(e) = written {
+            eprintln!(
+                "warning: {}: refinement checkpoint not written: {e}",
+                path.display()
+            );
+        }
+    }
+
+    fn read_json<T: serde::de::DeserializeOwned>(&self, file: &str) -> Option<T> {
+        serde_json::from_slice(&std::fs::read(self.dir.join(file)).ok()?).ok()
+    }
+
+    /// Write a finished neighbour solve (its shape first, the record that names it last).
+    fn write_solve(&self, name: &str, key: &str, tried: Option<&Tried>, skipped: &[String]) {
+        let file = format!("{name}-{key}");
+        if let Some(t) = tried {
+            let shape =
+                phase::write_shape_file(self.sweep, &self.dir, &format!("{file}.ply"), &t.x);
+            if let Err(e) = shape {
+                eprintln!(
+                    "warning: {}: refinement checkpoint not written: {e}",
+                    self.dir.display()
+                );
+                return;
+            }
+        }
+        let record = SolveFile {
+            key: key.into(),
+            git_revision: crate::rundir::GIT_REV.into(),
+            branch: tried.map(|t| t.branch.clone()),
+            skipped: skipped.to_vec(),
+        };
+        self.write_json(&format!("{file}.json"), &record, &["branch"]);
+    }
+
+    /// A finished neighbour solve with this key, if there is a whole record: its outcome
+    /// (None: the solve gave no branch) and its skip reasons.
+    fn read_solve(&self, name: &str, key: &str) -> Option<(Option<Tried>, Vec<String>)> {
+        let file = format!("{name}-{key}");
+        let r: SolveFile = self.read_json(&format!("{file}.json"))?;
+        (r.key == key).then_some(())?;
+        let tried = match r.branch {
+            Some(branch) => Some(Tried {
+                branch,
+                x: phase::read_shape_file(self.sweep, &self.dir, &format!("{file}.ply"))?,
+            }),
+            None => None,
+        };
+        Some((tried, r.skipped))
+    }
+
+    fn write_continuation(
+        &self,
+        key: &str,
+        run: &phase::MinVolumeRun,
+        skipped: &[String],
+        seconds: f64,
+    ) {
+        let record = ContinuationFile {
+            key: key.into(),
+            git_revision: crate::rundir::GIT_REV.into(),
+            run: run.clone(),
+            skipped: skipped.to_vec(),
+            seconds,
+        };
+        self.write_json(
+            &format!("{MIN_VOLUME_NAME}-{key}.json"),
+            &record,
+            phase::RESULT_NULLABLE,
+        );
+    }
+
+    fn read_continuation(&self, key: &str) -> Option<ContinuationFile> {
+        let r: ContinuationFile = self.read_json(&format!("{MIN_VOLUME_NAME}-{key}.json"))?;
+        (r.key == key).then_some(r)
+    }
+}
+
+/// Remove the refinement checkpoints of the point in `dir`.
+fn remove_checkpoints(dir: &Path) -> Result<()> {
+    let d = dir.join(PARTIAL_DIR);
+    match std::fs::remove_dir_all(&d) {
+        Ok(()) => Ok(()),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(()),
+        Err(e) => Err(Error::io(&d, e)),
+    }
 }
 
 /// Continue every answer the refinement changed (`adopted`) past the diagram's volume to the
 /// minimum volume again ([`Sweep::min_volume`], in parallel over points), so that the row's
 /// minimum-volume end is that of its own answer and not of the search's; record the points in
-/// `report.continued` and the time in their `seconds`.
+/// `report.continued` and the time in their `seconds`. Each continuation is checkpointed in
+/// its point's directory ([`Checkpoints`]), so an interrupted refinement does not run it again.
 fn continue_changed(
     sweep: &Sweep,
     points: &[PointSpec],
+    dirs: &[PathBuf],
     results: &mut [Option<PointResult>],
     answers: &[Option<Vec<f64>>],
     adopted: &[bool],
@@ -460,10 +643,17 @@ fn continue_changed(
             let t = Instant::now();
             let r = results[i].as_ref().expect("an adopted answer has a result");
             let x = answers[i].as_ref().expect("an adopted answer has a shape");
+            let ck = Checkpoints::new(sweep, &dirs[i], &r.stamp);
+            let key = ck.key(MIN_VOLUME_NAME, x, r.symmetry_floor);
+            if let Some(c) = ck.read_continuation(&key) {
+                return Ok((i, c.run, c.skipped, c.seconds));
+            }
             let mut skipped = Vec::new();
             let model = sweep.model(&points[i])?;
             let end = sweep.min_volume(&model, x, r.symmetry_floor, &mut skipped)?;
-            Ok((i, end, skipped, t.elapsed().as_secs_f64()))
+            let seconds = t.elapsed().as_secs_f64();
+            ck.write_continuation(&key, &end, &skipped, seconds);
+            Ok((i, end, skipped, seconds))
         })
         .collect::<Result<_>>()?;
     for (i, end, skipped, secs) in ends {
@@ -829,13 +1019,34 @@ symmetric_from = 0.05
             .unwrap();
         assert_eq!(b.energy, refined.energy);
         let run = sweep.min_volume(&model, &x, floor, &mut skipped).unwrap();
-        let (end, got) = (run.end.unwrap(), refined.min_volume_end.clone().unwrap());
+        let (end, got) = (
+            run.end.clone().unwrap(),
+            refined.min_volume_end.clone().unwrap(),
+        );
         assert_eq!(
-            (run.dv, run.stop),
+            (run.dv, run.stop.clone()),
             (refined.min_volume_dv, refined.min_volume_stop.clone())
         );
         assert_eq!((end.dv, end.energy), (got.dv, got.energy));
         assert!(refined.seconds > search_p.seconds);
+
+        // A continuation checkpointed by an interrupted refinement (here: the one by hand, its
+        // stop marked) is read back, keyed on the exact shape it starts from, not run again.
+        let ck = Checkpoints::new(&sweep, &phase::point_dir(&plan, p), &search_p.stamp);
+        let key = ck.key(MIN_VOLUME_NAME, &x, floor);
+        let marked = phase::MinVolumeRun {
+            stop: Some("read back".into()),
+            end: Some(end.clone()),
+            ..run.clone()
+        };
+        ck.write_continuation(&key, &marked, &[], 7.0);
+        std::fs::remove_file(plan.out.join(STAMP_FILE)).unwrap();
+        refine(&scene, &plan, 3, |_| {}).unwrap();
+        let again = read_refined(&phase::point_dir(&plan, p), &search_p.stamp).unwrap();
+        assert_eq!(again.min_volume_stop.as_deref(), Some("read back"));
+        assert_eq!(again.min_volume_dv, run.dv);
+        assert_eq!(again.min_volume_end, Some(end));
+        assert!(!phase::point_dir(&plan, p).join(PARTIAL_DIR).exists());
         // q's answer did not change (p's unconverged answer seeds nothing): its end is the search's.
         assert!(read_refined(&phase::point_dir(&plan, q), &search_q.stamp)
             .is_none_or(|r| r.min_volume_end.map(|e| e.energy)
@@ -961,6 +1172,47 @@ symmetric_from = 0.05
 
         let (again, _) = refine(&scene, &plan, 3, |_| panic!("nothing to solve")).unwrap();
         assert!(again.cached, "{again:?}");
+        let partial = |p: &PointSpec| phase::point_dir(&plan, p).join(PARTIAL_DIR);
+        assert!(
+            plan.points.iter().all(|p| !partial(p).exists()),
+            "the checkpoints go once the stamp is written"
+        );
+
+        // Killed half-way (a panic at the third finished solve, after its checkpoint): the run
+        // again reads back every solve that had finished and ends where the whole one did.
+        std::fs::remove_file(plan.out.join(STAMP_FILE)).unwrap();
+        let finished = std::sync::atomic::AtomicUsize::new(0);
+        let killed = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+            refine(&scene, &plan, 3, |e| {
+                if let Event::Solve { resumed, .. } = e {
+                    assert!(!resumed, "nothing to read back yet");
+                    if finished.fetch_add(1, std::sync::atomic::Ordering::SeqCst) == 2 {
+                        panic!("killed");
+                    }
+                }
+            })
+        }));
+        assert!(killed.is_err(), "the refinement was killed");
+        assert!(
+            !plan.out.join(STAMP_FILE).exists(),
+            "no stamp for a killed one"
+        );
+        let finished = finished.into_inner();
+        let resumed = std::sync::atomic::AtomicUsize::new(0);
+        let (rerun, collected) = refine(&scene, &plan, 3, |e| {
+            if let Event::Solve { resumed: true, .. } = e {
+                resumed.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+            }
+        })
+        .unwrap();
+        let resumed = resumed.into_inner();
+        // Round 1 (at least 8 solves) was under way: the rerun retraces it and meets every solve
+        // that ended before the kill (the one that panicked and any others in flight).
+        assert!(finished >= 3);
+        assert_eq!(resumed, finished, "every finished solve read back");
+        assert_eq!((rerun.solves, rerun.rounds), (rep.solves, rep.rounds));
+        assert_eq!(rows_without_seconds(&collected.csv), full);
+        assert!(plan.points.iter().all(|p| !partial(p).exists()));
 
         // A fresh checkout: no answer shapes (and no refinement) on disk. The answers are
         // recomputed bit for bit, and the refinement ends where the first one did.
