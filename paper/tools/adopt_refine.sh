@@ -12,11 +12,13 @@
 # It then sets the scene's `[refine] rounds` to the refinement's round cap (the refinement's
 # stamp holds it, so `pollen run` keeps it), replaces every refined.json and refine.json of
 # data/phase_n<k> with the copy's, moves the answer shapes over (untracked; the next refinement
-# need not recompute them), and rebuilds the diagram's CSVs and figures.
+# need not recompute them), and rebuilds the diagram's CSVs. It does not draw: a figure drawn
+# before the adoption is committed would name a dirty tree in its provenance.
 #
 # Usage: paper/tools/adopt_refine.sh <k>   (k = 1, 2, 3 or 4; from anywhere in the repository)
-# Afterwards: review `git diff`, the scene's comment on [refine], and commit the scene,
-# data/phase_n<k>* and the redrawn figures; update the report and README.
+# Afterwards: review `git diff`, the scene's comment on [refine]; commit the scene and
+# data/phase_n<k>*; then `make figures` (redraws the figures of the changed CSV) and commit them;
+# update the report and README.
 set -euo pipefail
 cd "$(git rev-parse --show-toplevel)"
 
@@ -71,12 +73,6 @@ done
 cp "$src/refine.json" "$dst/refine.json"
 
 "$bin" phase-collect "$scene"
-case $k in
-    3) "$bin" figure-phase --data "$dst" --name fig3 \
-        --title "n = 3 at Delta V/V0 = 0.35: cross-sections, elongation, regime" --out figures/fig3 ;;
-    2 | 4) "$bin" figure-phase --data "$dst" --name "s-phase-n$k" \
-        --title "n = $k: cross-sections, elongation, regime" --out "figures/s-phase-n$k" ;;
-esac
-"$bin" figure-fig4 --data data/phase_n1 --data data/phase_n2 --data data/phase_n3 \
-    --data data/phase_n4 --out figures/fig4
 echo "adopted: $dst refined ($rounds rounds) from $src; scene $scene rounds = $rounds"
+echo "next: commit $scene and $dst* (refined.json, refine.json, the CSVs), then draw the figures"
+echo "from the clean tree, so their provenance names that commit: make figures"

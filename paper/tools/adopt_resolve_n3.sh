@@ -1,16 +1,17 @@
 #!/usr/bin/env bash
 # Put the finished n = 3 re-solve (data/resolve_n3/phase_n3, data/resolve_n3/RESULT.md) in place
-# of the committed n = 3 diagram and redraw Figs. 3 and 4 from it.
+# of the committed n = 3 diagram.
 #
 # Refuses, and changes nothing, unless the re-solve is complete: all 56 points solved and the
 # refinement run (`pollen run pipeline/phase_n3.toml --data data/resolve_n3` writes
-# phase_n3/.done only after both), and the tracked files are unchanged (figures are drawn from
-# a clean tree, so their provenance names a commit). The point stamps hold the scene, mesh and
+# phase_n3/.done only after both), and the tracked files are unchanged (so the adoption is one
+# reviewable diff). The point stamps hold the scene, mesh and
 # version, not the data directory, so the moved points are up to date for `make figures`.
 #
 # Usage: paper/tools/adopt_resolve_n3.sh   (from anywhere inside the repository)
-# Afterwards: review `git status`, commit data/phase_n3* and figures/fig3.* figures/fig4.*, and
-# update the report's n = 3 section, the reproduction table, README and RESULT.md.
+# Afterwards: review `git status`, commit data/phase_n3*, then `make figures` (Figs. 3 and 4
+# from the clean tree) and commit them; update the report's n = 3 section, the reproduction
+# table, README and RESULT.md.
 set -euo pipefail
 cd "$(git rev-parse --show-toplevel)"
 
@@ -40,10 +41,8 @@ for f in phase_n3.csv phase_n3.json phase_n3_sections.csv; do
 done
 rm -f "$src"/phase_n3_partial.csv "$src"/phase_n3_partial.json "$src"/phase_n3_partial_sections.csv
 
-# The CSV and its sidecar written again from the points in their new place.
+# The CSV and its sidecar written again from the points in their new place. No figure is drawn
+# here: drawn before the adoption is committed, it would name a dirty tree in its provenance.
 "$bin" phase-collect pipeline/phase_n3.toml
-"$bin" figure-phase --data data/phase_n3 --name fig3 \
-    --title "n = 3 at Delta V/V0 = 0.35: cross-sections, elongation, regime" --out figures/fig3
-"$bin" figure-fig4 --data data/phase_n1 --data data/phase_n2 --data data/phase_n3 \
-    --data data/phase_n4 --out figures/fig4
-echo "adopted: data/phase_n3 is the re-solve; figures/fig3 and figures/fig4 redrawn"
+echo "adopted: data/phase_n3 is the re-solve"
+echo "next: commit data/phase_n3*, then draw from the clean tree (make figures: Figs. 3 and 4)"
