@@ -1679,12 +1679,7 @@ pub const PARTIAL_DIR: &str = "partial";
 
 /// Remove the branch checkpoints of the point in `dir` (once its result is written).
 pub fn remove_checkpoints(dir: &Path) -> Result<()> {
-    let d = dir.join(PARTIAL_DIR);
-    match std::fs::remove_dir_all(&d) {
-        Ok(()) => Ok(()),
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(()),
-        Err(e) => Err(Error::io(&d, e)),
-    }
+    rundir::remove_dir_if_present(&dir.join(PARTIAL_DIR))
 }
 
 /// Recount the distinct branches of `r` (relative energy tolerance `tol`) and the gap from the

@@ -613,12 +613,7 @@ impl<'a> Checkpoints<'a> {
 
 /// Remove the refinement checkpoints of the point in `dir`.
 fn remove_checkpoints(dir: &Path) -> Result<()> {
-    let d = dir.join(PARTIAL_DIR);
-    match std::fs::remove_dir_all(&d) {
-        Ok(()) => Ok(()),
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(()),
-        Err(e) => Err(Error::io(&d, e)),
-    }
+    crate::rundir::remove_dir_if_present(&dir.join(PARTIAL_DIR))
 }
 
 /// Continue every answer the refinement changed (`adopted`) past the diagram's volume to the

@@ -500,6 +500,15 @@ pub fn json_bytes_finite<T: Serialize>(
     json_bytes(path, &v)
 }
 
+/// Remove the directory `d` and everything in it; a directory that is not there is fine.
+pub fn remove_dir_if_present(d: &Path) -> Result<()> {
+    match std::fs::remove_dir_all(d) {
+        Ok(()) => Ok(()),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(()),
+        Err(e) => Err(Error::io(d, e)),
+    }
+}
+
 /// Write a JSON file atomically (pretty, full precision).
 pub fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<()> {
     write_atomic(path, &json_bytes(path, value)?)
