@@ -32,3 +32,17 @@ higher = sum(1 for r in rows if r[5] > 1e-9)
 regime = sum(1 for r in rows if r[3]["regime"] != r[4]["regime"])
 print(f"{len(rows)} points: energy same to 1e-9 at {same}, lower at {lower}, higher at {higher};"
       f" regime changed at {regime}; point time {sum(r[4]['seconds'] for r in rows):.0f} s")
+# Where the new point time went: by gamma (the gamma = 300 row dominates) and by branch kind.
+total = sum(r[4]["seconds"] for r in rows) or 1.0
+by_gamma = {}
+for r in rows:
+    by_gamma[r[1]] = by_gamma.get(r[1], 0.0) + r[4]["seconds"]
+print("point time by gamma: " + ", ".join(
+    f"{g:g} {s:.0f} s ({100 * s / total:.1f} %)" for g, s in sorted(by_gamma.items())))
+by_branch = {}
+for r in rows:
+    for b in r[4]["branches"]:
+        kind = b["name"].split("-")[0]
+        by_branch[kind] = by_branch.get(kind, 0.0) + b["seconds"]
+print("branch time: " + ", ".join(
+    f"{k} {s:.0f} s ({100 * s / total:.1f} %)" for k, s in sorted(by_branch.items())))
