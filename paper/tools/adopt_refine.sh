@@ -41,6 +41,8 @@ src=${2:-data/refine_n$k}/$name
 dst=data/$name
 
 [ -f "$src/refine.json" ] || die "$src/refine.json is missing: the refinement has not finished"
+! cmp -s "$src/refine.json" "$dst/refine.json" ||
+    die "$src/refine.json is the committed one: nothing refined in the copy (remove it there and refine)"
 rounds=$(python3 -c 'import json,sys; print(json.load(open(sys.argv[1]))["rounds"])' "$src/refine.json")
 [[ $rounds =~ ^[0-9]+$ ]] || die "$src/refine.json: no round cap"
 points=$(python3 - "$dst" "$src" <<'EOF'
