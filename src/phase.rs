@@ -1574,15 +1574,12 @@ impl<'a> Checkpoint<'a> {
     /// Write `v` as `name` atomically; a null is refused (a NaN) outside the optional fields
     /// of the records (a step's contact distance, a branch's candidate).
     fn write_json<T: Serialize>(&self, name: &str, v: &T) -> Result<()> {
-        std::fs::create_dir_all(&self.dir).map_err(|e| Error::io(&self.dir, e))?;
-        let path = self.dir.join(name);
-        let bytes = rundir::json_bytes_finite(&path, v, &["contact_min_distance_a", "candidate"])?;
-        rundir::write_atomic(&path, &bytes)
+        let nullable = ["contact_min_distance_a", "candidate"];
+        rundir::write_json_finite(&self.dir.join(name), v, &nullable)
     }
 
     fn read_json<T: serde::de::DeserializeOwned>(&self, name: &str) -> Option<T> {
-        let text = std::fs::read_to_string(self.dir.join(name)).ok()?;
-        serde_json::from_str(&text).ok()
+        rundir::read_json_record(&self.dir.join(name))
     }
 
     /// Write the forward record (shapes first, the JSON that names them last).

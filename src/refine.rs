@@ -257,7 +257,7 @@ pub fn refined_results(
 }
 
 fn read_stamp(out: &Path) -> Option<RefineStamp> {
-    serde_json::from_slice(&std::fs::read(out.join(STAMP_FILE)).ok()?).ok()
+    crate::rundir::read_json_record(&out.join(STAMP_FILE))
 }
 
 fn read_refined(dir: &Path, stamp: &str) -> Option<PointResult> {
@@ -529,11 +529,7 @@ impl<'a> Checkpoints<'a> {
     /// stderr, and the refinement goes on.
     fn write_json<T: Serialize>(&self, file: &str, v: &T, nullable: &[&str]) {
         let path = self.dir.join(file);
-        let written = std::fs::create_dir_all(&self.dir)
-            .map_err(|e| Error::io(&self.dir, e))
-            .and_then(|()| crate::rundir::json_bytes_finite(&path, v, nullable))
-            .and_then(|bytes| crate::rundir::write_atomic(&path, &bytes));
-        if let Err(e) = written {
+        if let Err(e) = crate::rundir::write_json_finite(&path, v, nullable) {
             eprintln!(
                 "warning: {}: refinement checkpoint not written: {e}",
                 path.display()
@@ -542,7 +538,7 @@ impl<'a> Checkpoints<'a> {
     }
 
     fn read_json<T: serde::de::DeserializeOwned>(&self, file: &str) -> Option<T> {
-        serde_json::from_slice(&std::fs::read(self.dir.join(file)).ok()?).ok()
+        crate::rundir::read_json_record(&self.dir.join(file))
     }
 
     /// Write a finished neighbour solve (its shape first, the record that names it last).

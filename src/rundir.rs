@@ -500,6 +500,22 @@ pub fn json_bytes_finite<T: Serialize>(
     json_bytes(path, &v)
 }
 
+/// Write `value` as the JSON file `path` atomically, creating its directory first, refusing a
+/// null outside the fields named in `nullable` ([`json_bytes_finite`]). For records that are
+/// written as work finishes (checkpoints), whose directory may not exist yet.
+pub fn write_json_finite<T: Serialize>(path: &Path, value: &T, nullable: &[&str]) -> Result<()> {
+    if let Some(dir) = path.parent() {
+        std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+    }
+    write_atomic(path, &json_bytes_finite(path, value, nullable)?)
+}
+
+/// A JSON record read back, or None if it is missing or does not parse as a whole `T`. For
+/// checkpoints, where an unreadable record only means that the work it saved is done again.
+pub fn read_json_record<T: serde::de::DeserializeOwned>(path: &Path) -> Option<T> {
+    serde_json::from_slice(&std::fs::read(path).ok()?).ok()
+}
+
 /// Remove the directory `d` and everything in it; a directory that is not there is fine.
 pub fn remove_dir_if_present(d: &Path) -> Result<()> {
     match std::fs::remove_dir_all(d) {
