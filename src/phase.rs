@@ -1765,8 +1765,12 @@ fn read_seed(sweep: &Sweep, plan: &PhasePlan, p: &PointSpec) -> Option<Vec<f64>>
 
 /// The `point.json` in `dir` if it is readable and carries `stamp`.
 pub fn read_point_file(dir: &Path, stamp: &str) -> Option<PointResult> {
-    let text = std::fs::read_to_string(dir.join("point.json")).ok()?;
-    let r: PointResult = serde_json::from_str(&text).ok()?;
+    read_stamped_result(&dir.join("point.json"), stamp)
+}
+
+/// A point result file (`point.json`, `refined.json`) if it is readable and carries `stamp`.
+pub fn read_stamped_result(path: &Path, stamp: &str) -> Option<PointResult> {
+    let r: PointResult = rundir::read_json_record(path)?;
     (r.stamp == stamp).then_some(r)
 }
 

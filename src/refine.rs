@@ -261,9 +261,7 @@ fn read_stamp(out: &Path) -> Option<RefineStamp> {
 }
 
 fn read_refined(dir: &Path, stamp: &str) -> Option<PointResult> {
-    let text = std::fs::read_to_string(dir.join(REFINED_FILE)).ok()?;
-    let r: PointResult = serde_json::from_str(&text).ok()?;
-    (r.stamp == stamp).then_some(r)
+    phase::read_stamped_result(&dir.join(REFINED_FILE), stamp)
 }
 
 /// [`refine`] on points whose files live in `dirs` (one per point: `point.json` with the

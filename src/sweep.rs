@@ -672,8 +672,7 @@ fn result_dir(dir: &Path, id: &str) -> PathBuf {
 }
 
 fn read_status(rdir: &Path) -> Option<PointStatus> {
-    let text = std::fs::read_to_string(rdir.join(STATUS_FILE)).ok()?;
-    serde_json::from_str(&text).ok()
+    crate::rundir::read_json_record(&rdir.join(STATUS_FILE))
 }
 
 /// The point's status if it is done with a readable result of its id.
