@@ -34,7 +34,7 @@ ACCURACY_ARGS :=
 endif
 
 FIGURES := $(FIG)/mesh.png $(FIG)/fig2.png $(FIG)/fig5.png \
-	$(FIG)/fig3.png $(FIG)/fig4.png $(FIG)/s-phase-n2.png $(FIG)/s-phase-n4.png \
+	$(FIG)/fig3.png $(FIG)/fig4.png $(FIG)/s-forward.png $(FIG)/s-phase-n2.png $(FIG)/s-phase-n4.png \
 	$(FIG)/s-strain.png $(FIG)/s-area.png $(FIG)/s-aperture-shape.png $(FIG)/s-convergence.png \
 	$(FIG)/s-mesh-error.png $(FIG)/s-accuracy.png
 
@@ -94,6 +94,11 @@ $(FIG)/s-phase-n%.png: $(DATA)/phase_n%.csv
 $(FIG)/fig4.png: $(PHASE_CSV)
 	@mkdir -p $(FIG)
 	$(BIN) figure-fig4 $(foreach k,1 2 3 4,--data $(DATA)/phase_n$(k)) --out $(FIG)/fig4
+
+# Fig. 4's panels drawn from each point's forward branch (the pathway from the sphere alone).
+$(FIG)/s-forward.png: $(PHASE_CSV)
+	@mkdir -p $(FIG)
+	$(BIN) figure-fig4 --forward $(foreach k,1 2 3 4,--data $(DATA)/phase_n$(k)) --out $(FIG)/s-forward
 
 # SI strain map: the gamma = 10000, f = 0.01 pathway of the tricolpate stage at the paper's
 # volumes (quick mode draws the nearest saved shapes).

@@ -124,6 +124,10 @@ enum Cmd {
     FigureFig4 {
         #[arg(long, required = true)]
         data: Vec<PathBuf>,
+        /// Draw each point's forward branch (the pathway from the sphere alone) instead of its
+        /// answer (the lowest state found).
+        #[arg(long)]
+        forward: bool,
         #[arg(long)]
         out: PathBuf,
     },
@@ -817,7 +821,7 @@ fn run(cli: Cli) -> Result<()> {
             let fig = pollen::render::phase_figs::phase_grid_figure(&data, &title, &name, &out)?;
             println!("{}", fig.svg_path.display());
         }
-        Cmd::FigureFig4 { data, out } => {
+        Cmd::FigureFig4 { data, forward, out } => {
             let stems: Vec<(String, &std::path::Path)> = data
                 .iter()
                 .map(|p| {
@@ -831,7 +835,13 @@ fn run(cli: Cli) -> Result<()> {
                     (format!("n = {n}"), p.as_path())
                 })
                 .collect();
-            let fig = pollen::render::phase_figs::regime_map_figure(&stems, &out)?;
+            use pollen::render::phase_figs::{regime_map_figure, MapView};
+            let (view, name) = if forward {
+                (MapView::Forward, "s-forward")
+            } else {
+                (MapView::Answer, "fig4")
+            };
+            let fig = regime_map_figure(&stems, view, name, &out)?;
             println!("{}", fig.svg_path.display());
         }
         Cmd::FigureSStrain { run, dv, out } => {

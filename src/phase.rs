@@ -454,6 +454,12 @@ pub struct Branch {
     /// (it may change over the rounds) seeded this branch. Absent for the other branches.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub seed_energy: Option<f64>,
+    /// [`crate::analysis::VERSION`] that read this branch's shape (regime, symmetry measures,
+    /// closed apertures, elongation). A re-read ([`crate::reread`]) reads only the answer's
+    /// branch again, so the other branches of a re-read point keep an older reading. Absent in
+    /// records written before the field; [`read_point_file`] infers it from the point.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub analysis_version: Option<u32>,
 }
 
 /// One loop of the equatorial cross-section of a point's answer (mesh units, centred).
@@ -1377,6 +1383,7 @@ impl<'a> Sweep<'a> {
             steps: c.steps,
             seconds: c.seconds,
             seed_energy: None,
+            analysis_version: Some(crate::analysis::VERSION),
         }
     }
 }
@@ -1765,7 +1772,24 @@ fn read_seed(sweep: &Sweep, plan: &PhasePlan, p: &PointSpec) -> Option<Vec<f64>>
 
 /// The `point.json` in `dir` if it is readable and carries `stamp`.
 pub fn read_point_file(dir: &Path, stamp: &str) -> Option<PointResult> {
-    read_stamped_result(&dir.join("point.json"), stamp)
+    let mut r = read_stamped_result(&dir.join("point.json"), stamp)?;
+    infer_branch_versions(&mut r);
+    Some(r)
+}
+
+/// Fill in the [`Branch::analysis_version`] of a search result's branches recorded without one:
+/// the point's own version, except after a re-read, which read only the answer's branch again
+/// and left the others at the version it replaced.
+fn infer_branch_versions(r: &mut PointResult) {
+    let previous = r.reread.as_ref().map(|p| p.analysis_version);
+    for b in &mut r.branches {
+        if b.analysis_version.is_none() {
+            b.analysis_version = Some(match previous {
+                Some(v) if b.name != r.branch => v,
+                _ => r.analysis_version,
+            });
+        }
+    }
 }
 
 /// A point result file (`point.json`, `refined.json`) if it is readable and carries `stamp`.
@@ -2200,6 +2224,10 @@ const ROW_NULLABLE: &[&str] = &[
     "min_volume_mirror",
     "min_volume_opening_a",
     "min_volume_closed",
+    "forward_regime",
+    "forward_n_closed",
+    "forward_elongation",
+    "forward_analysis_version",
 ];
 
 /// One row of `<scene>.csv`.
@@ -2263,6 +2291,20 @@ pub struct Row {
     /// column): a row below the current version was classified by an older analysis.
     #[serde(default = "first_analysis_version")]
     pub analysis_version: u32,
+    /// The forward branch at the diagram's volume, as read by analysis
+    /// `forward_analysis_version`: its regime, closed apertures and elongation. The forward
+    /// branch is the pathway dried from the sphere in one sweep, the paper's main procedure, so
+    /// these columns are the diagram that procedure alone would give (`e_forward` is its
+    /// energy, empty where it is not admissible). Empty where the point has no forward branch
+    /// and in CSVs written before the columns.
+    #[serde(default)]
+    pub forward_regime: Option<Regime>,
+    #[serde(default)]
+    pub forward_n_closed: Option<usize>,
+    #[serde(default)]
+    pub forward_elongation: Option<f64>,
+    #[serde(default)]
+    pub forward_analysis_version: Option<u32>,
 }
 
 impl Row {
@@ -2282,6 +2324,7 @@ impl From<&PointResult> for Row {
                 .map(|b| b.energy)
                 .reduce(f64::min)
         };
+        let forward = r.branches.iter().find(|b| b.name == "forward");
         Row {
             n: r.n,
             f: r.f,
@@ -2327,6 +2370,10 @@ impl From<&PointResult> for Row {
                 .as_ref()
                 .and_then(|m| widest(m.opening_a.iter().flatten().copied())),
             analysis_version: r.analysis_version,
+            forward_regime: forward.map(|b| b.regime),
+            forward_n_closed: forward.map(|b| b.n_closed),
+            forward_elongation: forward.map(|b| b.elongation),
+            forward_analysis_version: forward.and_then(|b| b.analysis_version),
         }
     }
 }
@@ -2621,12 +2668,87 @@ pub(crate) fn test_branch(name: &str, energy: f64, converged: bool, kkt: f64) ->
         steps: 1,
         seconds: 0.0,
         seed_energy: None,
+        analysis_version: Some(crate::analysis::VERSION),
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A branch record written before `analysis_version` takes the point's version, except
+    /// after a re-read, which read only the answer's branch again: the others keep the version
+    /// it replaced. The CSV row's `forward_*` columns are the forward branch's reading.
+    #[test]
+    fn branch_readings_carry_the_analysis_that_made_them() {
+        let v = crate::analysis::VERSION;
+        let old_branch = |name: &str, regime: &str, n_closed: usize| {
+            serde_json::json!({
+                "name": name, "energy": 5.0, "converged": true, "kkt": 1e-8,
+                "vol_err": 0.0, "regime": regime, "cn": 0.0, "mirror": 0.0,
+                "n_closed": n_closed, "elongation": 1.6, "intersections": 0, "steps": 3,
+                "seconds": 1.0
+            })
+        };
+        let point = |reread: Option<serde_json::Value>| {
+            let mut j = serde_json::json!({
+                "stamp": "s", "pollen_version": "t", "git_revision": "t",
+                "analysis_version": v, "n": 3, "f": 0.01, "gamma": 7000.0, "dv": 0.35,
+                "regime": "asymmetric", "elongation": 1.6, "eq_size": 1.0, "z_size": 1.0,
+                "energy": 5.0, "e_stretch": 2.5, "e_bend": 2.5, "branch": "backward",
+                "n_branches": 2, "energy_gap": null, "branches_disagree": false,
+                "symmetry_breaking_dv": null, "symmetry_floor": 1e-3, "reached_dv": 0.35,
+                "cn": 0.0, "mirror": 0.0, "n_closed": 1, "converged": true,
+                "intersections": 0, "seconds": 1.0,
+                "branches": [old_branch("forward", "open", 0),
+                             old_branch("backward", "asymmetric", 1)],
+                "skipped": [], "section": []
+            });
+            if let Some(r) = reread {
+                j["reread"] = r;
+            }
+            j
+        };
+        let dir = std::env::temp_dir().join(format!("pollen-bver-{}", std::process::id()));
+        let read = |j: serde_json::Value| -> PointResult {
+            std::fs::create_dir_all(&dir).unwrap();
+            std::fs::write(dir.join("point.json"), j.to_string()).unwrap();
+            read_point_file(&dir, "s").expect("the point reads back")
+        };
+        let fresh = read(point(None));
+        for b in &fresh.branches {
+            assert_eq!(b.analysis_version, Some(v), "{}", b.name);
+        }
+        let row = Row::from(&fresh);
+        assert_eq!(
+            (
+                row.forward_regime,
+                row.forward_n_closed,
+                row.forward_analysis_version
+            ),
+            (Some(Regime::Open), Some(0), Some(v))
+        );
+        assert_eq!((row.regime, row.n_closed), (Regime::Asymmetric, 1));
+        let reread = read(point(Some(serde_json::json!({
+            "analysis_version": 1, "git_revision": "t", "regime": "open",
+            "elongation": 1.6, "cn": 0.0, "mirror": 0.0, "n_closed": 1, "seconds": 1.0
+        }))));
+        let version = |name: &str| {
+            reread
+                .branches
+                .iter()
+                .find(|b| b.name == name)
+                .and_then(|b| b.analysis_version)
+        };
+        assert_eq!(
+            version("backward"),
+            Some(v),
+            "the answer's branch was read again"
+        );
+        assert_eq!(version("forward"), Some(1), "the forward branch was not");
+        assert_eq!(Row::from(&reread).forward_analysis_version, Some(1));
+        let _ = std::fs::remove_dir_all(&dir);
+    }
     use crate::phase::test_branch as branch;
 
     #[test]

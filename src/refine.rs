@@ -250,10 +250,25 @@ pub fn refined_results(
         .zip(search)
         .zip(dirs)
         .map(|((p, r), d)| match r {
-            Some(r) if st.refined.contains(&p.name()) => read_refined(d, &r.stamp).map(Some),
+            Some(r) if st.refined.contains(&p.name()) => {
+                read_refined(d, &r.stamp).map(|refined| Some(with_search_versions(refined, r)))
+            }
             r => Some(r.clone()),
         })
         .collect()
+}
+
+/// A refined result whose search branches carry the analysis versions of the search result
+/// they were copied from (`refined.json` files written before [`Branch::analysis_version`] lack
+/// them, and the refined answer's version says nothing about the search's branches). Branches
+/// the search does not have, the neighbour solves, keep their own.
+fn with_search_versions(mut refined: PointResult, search: &PointResult) -> PointResult {
+    for b in &mut refined.branches {
+        if let Some(s) = search.branches.iter().find(|s| s.name == b.name) {
+            b.analysis_version = s.analysis_version;
+        }
+    }
+    refined
 }
 
 fn read_stamp(out: &Path) -> Option<RefineStamp> {
@@ -929,6 +944,21 @@ mod tests {
             ("neighbour-c", 18.0)
         );
         assert_eq!(r.branches.len(), n_before);
+    }
+
+    /// A refined result takes the analysis versions of the search branches it copied; its
+    /// neighbour solves keep their own.
+    #[test]
+    fn refined_search_branches_keep_the_search_readings_version() {
+        let mut search = tiny_result();
+        search.branches = vec![phase::test_branch("forward", 9.0, true, 1e-8)];
+        search.branches[0].analysis_version = Some(1);
+        let mut refined = search.clone();
+        refined.branches[0].analysis_version = None;
+        refined.branches.push(branch(8.0, true));
+        let out = with_search_versions(refined, &search);
+        let versions: Vec<Option<u32>> = out.branches.iter().map(|b| b.analysis_version).collect();
+        assert_eq!(versions, [Some(1), Some(crate::analysis::VERSION)]);
     }
 
     /// A point result with nothing in it but its branches' place (for [`record_round`]).

@@ -282,6 +282,7 @@ impl Job<'_> {
                 b.mirror = out.mirror;
                 b.n_closed = out.n_closed;
                 b.elongation = out.elongation;
+                b.analysis_version = Some(out.analysis_version);
             }
             if let Some((run, skipped)) = &min_volume {
                 run.clone().record(&mut out);

@@ -128,6 +128,41 @@ impl PhaseData {
         (f, g)
     }
 
+    /// The diagram the forward branches alone give (the `forward_*` columns): each row's
+    /// regime, closed apertures and elongation are its forward branch's, `converged` says
+    /// whether that branch is admissible, and the minimum-volume end and the barrier count,
+    /// which the forward branch does not record, are dropped (a row of the view keeps the
+    /// answer's other fields, which [`RegimeMap`] does not draw; no sections). Points without
+    /// a forward reading are listed as `missing`, drawn as empty cells.
+    pub fn forward(&self) -> PhaseData {
+        let mut missing = self.missing.clone();
+        let mut rows = Vec::new();
+        for r in &self.rows {
+            match (r.forward_regime, r.forward_n_closed, r.forward_elongation) {
+                (Some(regime), Some(n_closed), Some(elongation)) => rows.push(Row {
+                    regime,
+                    n_closed,
+                    elongation,
+                    converged: r.e_forward.is_some(),
+                    min_volume_regime: None,
+                    min_volume_closed: None,
+                    barrier_faces: 0,
+                    analysis_version: r.forward_analysis_version.unwrap_or(1),
+                    ..r.clone()
+                }),
+                _ => missing.push(PointSpec {
+                    f: r.f,
+                    gamma: r.gamma,
+                }),
+            }
+        }
+        PhaseData {
+            rows,
+            sections: BTreeMap::new(),
+            missing,
+        }
+    }
+
     fn row(&self, f: f64, gamma: f64) -> Option<&Row> {
         self.rows.iter().find(|r| r.f == f && r.gamma == gamma)
     }
@@ -323,6 +358,8 @@ fn stale(r: &Row) -> bool {
 const STALE_NOTE_GRID: &str =
     "v<k>: read by an older shape analysis (version k; pollen phase-reread updates it)";
 const STALE_NOTE_MAP: &str = "black corner: read by an older shape analysis (pollen phase-reread)";
+const STALE_NOTE_FORWARD: &str =
+    "black corner: read by an older shape analysis (a re-read reads only the answer)";
 
 fn draw_legend<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, at: (i32, i32)) -> Result<()> {
     let mut x = at.0;
@@ -357,9 +394,22 @@ fn draw_legend<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, at: (i32, i32)
     )
 }
 
-/// Fig. 4: regimes as coloured cells, one panel per diagram (`None`: no data yet).
+/// Which branch a [`RegimeMap`] draws at each point.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum MapView {
+    /// The point's answer, the lowest admissible state found (Fig. 4).
+    Answer,
+    /// The forward branch alone ([`PhaseData::forward`]): the diagram of the pathway dried
+    /// from the sphere in one sweep, set beside the answer's to show what the branch search
+    /// and the refinement changed.
+    Forward,
+}
+
+/// Fig. 4: regimes as coloured cells, one panel per diagram (`None`: no data yet). The panels'
+/// data are drawn as given; `view` only says in the legend what they are.
 pub struct RegimeMap {
     pub panels: Vec<(String, Option<PhaseData>)>,
+    pub view: MapView,
 }
 
 /// Pixel size of [`RegimeMap`].
@@ -488,15 +538,26 @@ impl Draw for RegimeMap {
         if stale_rows {
             text(
                 &legend,
-                STALE_NOTE_MAP,
+                match self.view {
+                    MapView::Answer => STALE_NOTE_MAP,
+                    MapView::Forward => STALE_NOTE_FORWARD,
+                },
                 (560, 26),
                 11,
                 Pos::new(HPos::Left, VPos::Top),
             )?;
         }
+        let note = match self.view {
+            MapView::Answer => {
+                "inset square: apertures closed at the minimum-volume end, not regularly"
+            }
+            MapView::Forward => {
+                "forward branch at the diagram's volume; grey: no forward branch recorded"
+            }
+        };
         text(
             &legend,
-            "inset square: apertures closed at the minimum-volume end, not regularly",
+            note,
             (560, 39),
             11,
             Pos::new(HPos::Left, VPos::Top),
@@ -531,8 +592,15 @@ pub fn phase_grid_figure(stem: &Path, title: &str, name: &str, out: &Path) -> Re
     Ok(o)
 }
 
-/// Fig. 4 from the stems of n = 1..4 (missing files give an empty panel, named in the sidecar).
-pub fn regime_map_figure(stems: &[(String, &Path)], out: &Path) -> Result<FigureOutput> {
+/// Fig. 4 from the stems of n = 1..4 (missing files give an empty panel, named in the sidecar);
+/// with [`MapView::Forward`] the same panels drawn from the forward branches. `name` is the
+/// figure's name in its provenance.
+pub fn regime_map_figure(
+    stems: &[(String, &Path)],
+    view: MapView,
+    name: &str,
+    out: &Path,
+) -> Result<FigureOutput> {
     let mut panels = Vec::new();
     let mut missing = Vec::new();
     let mut inputs = Vec::new();
@@ -543,13 +611,21 @@ pub fn regime_map_figure(stems: &[(String, &Path)], out: &Path) -> Result<Figure
             // Say what a panel's colours mean where it is not the plain diagram: regimes read
             // at the minimum-volume end (n = 1, as in the SI), a partial grid (grey cells).
             let mut title = title.clone();
-            if data.rows.iter().any(|r| r.min_volume_regime.is_some()) {
-                title.push_str(", at min. volume");
+            match view {
+                MapView::Forward => title.push_str(", forward branch"),
+                MapView::Answer if data.rows.iter().any(|r| r.min_volume_regime.is_some()) => {
+                    title.push_str(", at min. volume")
+                }
+                MapView::Answer => {}
             }
             if !data.missing.is_empty() {
                 let all = data.rows.len() + data.missing.len();
                 title.push_str(&format!(" ({} of {all} points)", data.rows.len()));
             }
+            let data = match view {
+                MapView::Answer => data,
+                MapView::Forward => data.forward(),
+            };
             panels.push((title, Some(data)));
             inputs.push(csv);
         } else {
@@ -557,12 +633,16 @@ pub fn regime_map_figure(stems: &[(String, &Path)], out: &Path) -> Result<Figure
             missing.push(csv.display().to_string());
         }
     }
-    let o = write_figure(out, REGIME_MAP_SIZE, &RegimeMap { panels })?;
-    let mut p = Provenance::new("fig4");
+    let o = write_figure(out, REGIME_MAP_SIZE, &RegimeMap { panels, view })?;
+    let mut p = Provenance::new(name);
     for i in &inputs {
         p = p.input(i)?;
     }
-    p.parameters(serde_json::json!({ "missing": missing }))
+    let view = match view {
+        MapView::Answer => "answer",
+        MapView::Forward => "forward",
+    };
+    p.parameters(serde_json::json!({ "missing": missing, "view": view }))
         .output(&o)
         .write(out)?;
     Ok(o)
@@ -610,6 +690,10 @@ mod tests {
             min_volume_opening_a: None,
             min_volume_closed: None,
             analysis_version: crate::analysis::VERSION,
+            forward_regime: Some(regime),
+            forward_n_closed: Some(0),
+            forward_elongation: Some(1.5 + f),
+            forward_analysis_version: Some(crate::analysis::VERSION),
         }
     }
 
@@ -685,6 +769,7 @@ mod tests {
         for (d, marked) in [(current, false), (data(), true)] {
             let map = RegimeMap {
                 panels: vec![("n = 3".into(), Some(d))],
+                view: MapView::Answer,
             };
             let svg = render_svg(&map, REGIME_MAP_SIZE).unwrap();
             assert_eq!(svg.contains("older shape analysis"), marked);
@@ -720,6 +805,7 @@ mod tests {
         crate::render::fixtures::snapshot("fig3", &grid, grid_size(2, 2), &summary);
         let map = RegimeMap {
             panels: vec![("n = 1".into(), None), ("n = 3".into(), Some(data))],
+            view: MapView::Answer,
         };
         crate::render::fixtures::snapshot("fig4", &map, REGIME_MAP_SIZE, &summary);
     }
@@ -728,10 +814,71 @@ mod tests {
     fn regime_map_draws_missing_panels_as_no_data() {
         let fig = RegimeMap {
             panels: vec![("n = 1".into(), None), ("n = 3".into(), Some(data()))],
+            view: MapView::Answer,
         };
         let svg = render_svg(&fig, REGIME_MAP_SIZE).unwrap();
         assert!(svg.contains("no data"));
         let hex = |c: RGBColor| format!("#{:02X}{:02X}{:02X}", c.0, c.1, c.2);
         assert!(svg.contains(&hex(regime_color(Regime::Asymmetric))));
+    }
+
+    /// The forward view draws each point's forward branch: its regime (not the answer's), a
+    /// cross where that branch is not admissible, an empty cell where no forward branch is
+    /// recorded, a black corner where its reading is older than the analysis.
+    #[test]
+    fn the_forward_view_draws_the_forward_branches() {
+        let mut d = data();
+        // (0.01, 1000): the answer is closed, the forward branch open and not admissible.
+        d.rows[0].forward_regime = Some(Regime::Open);
+        d.rows[0].e_forward = None;
+        // (0.1, 1000): no forward branch recorded.
+        d.rows[1].forward_regime = None;
+        // (0.01, 7000): the answer is open, the forward branch asymmetric, read by analysis 1.
+        d.rows[2].forward_regime = Some(Regime::Asymmetric);
+        d.rows[2].forward_analysis_version = Some(1);
+        let fwd = d.forward();
+        let cells: Vec<(f64, f64, Regime, bool, u32)> = fwd
+            .rows
+            .iter()
+            .map(|r| (r.f, r.gamma, r.regime, r.converged, r.analysis_version))
+            .collect();
+        assert_eq!(
+            cells,
+            [
+                (0.01, 1000.0, Regime::Open, false, crate::analysis::VERSION),
+                (0.01, 7000.0, Regime::Asymmetric, true, 1),
+            ]
+        );
+        assert!(fwd.missing.iter().any(|p| p.f == 0.1 && p.gamma == 1000.0));
+        assert!(fwd.missing.iter().any(|p| p.f == 0.1 && p.gamma == 7000.0));
+        let map = RegimeMap {
+            panels: vec![("n = 3, forward branch".into(), Some(fwd))],
+            view: MapView::Forward,
+        };
+        let svg = crate::render::fixtures::snapshot("s_forward", &map, REGIME_MAP_SIZE, &cells);
+        let hex = |c: RGBColor| format!("#{:02X}{:02X}{:02X}", c.0, c.1, c.2);
+        let closed = hex(regime_color(Regime::Closed));
+        let legend_only = render_svg(
+            &RegimeMap {
+                panels: vec![("n = 3".into(), None)],
+                view: MapView::Forward,
+            },
+            REGIME_MAP_SIZE,
+        )
+        .unwrap();
+        assert_eq!(
+            svg.matches(&closed).count(),
+            legend_only.matches(&closed).count(),
+            "closed only in the legend: the answer's closed cell is not drawn"
+        );
+        assert!(svg.contains(&hex(regime_color(Regime::Open))));
+        assert!(
+            svg.contains("a re-read reads only the answer"),
+            "stale note"
+        );
+        assert!(
+            svg.contains("forward branch at the diagram"),
+            "what the view is"
+        );
     }
 }
