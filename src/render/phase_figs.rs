@@ -551,9 +551,7 @@ impl Draw for RegimeMap {
             MapView::Answer => {
                 "inset square: apertures closed at the minimum-volume end, not regularly"
             }
-            MapView::Forward => {
-                "forward branch at the diagram's volume; grey: no forward branch recorded"
-            }
+            MapView::Forward => "forward branch at the diagram's volume; grey: none in the CSV",
         };
         text(
             &legend,
