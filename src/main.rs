@@ -1280,13 +1280,15 @@ fn refine_phase(
         Event::Answer {
             point,
             recovered,
+            resumed,
             seconds,
         } => eprintln!(
             "  answer shape of {point} {} in {seconds:.0} s",
-            if recovered {
-                "recomputed"
-            } else {
-                "NOT recovered (it seeds no neighbour)"
+            match (recovered, resumed) {
+                (true, _) => "recomputed",
+                (false, false) => "NOT recovered (it seeds no neighbour)",
+                (false, true) =>
+                    "NOT recovered, as checkpointed by an earlier run (it seeds no neighbour)",
             }
         ),
         Event::Solve {

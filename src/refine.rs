@@ -40,7 +40,9 @@
 //! ([`Sweep::answer`]: the forward sweep as far as that branch starts, then the branch; not the
 //! other branches or the minimum-volume continuation), checks that it has the recorded energy,
 //! and writes it as `answer.ply`. Only converged answers seed neighbours; a converged point
-//! whose answer could not be recovered is reported (`without_answer`) and seeds none.
+//! whose answer could not be recovered is reported (`without_answer`) and seeds none. A failed
+//! recovery is checkpointed too (keyed by the point's stamp, branch, recorded energy and seed),
+//! so an interrupted refinement resumed does not spend the same minutes failing again.
 //!
 //! # Minimum volume
 //! In a scene that follows each point past the diagram's volume (`min_volume`, n = 1), a row's
@@ -67,10 +69,12 @@ use std::time::Instant;
 #[derive(Clone, Copy, Debug)]
 pub enum Event<'a> {
     /// A lost answer shape of `point` was recomputed ([`Sweep::answer`]) in `seconds`;
-    /// `recovered` is false if it could not be (the point then seeds no neighbour).
+    /// `recovered` is false if it could not be (the point then seeds no neighbour). `resumed`
+    /// if that failure was read back from the checkpoint of an interrupted refinement.
     Answer {
         point: &'a str,
         recovered: bool,
+        resumed: bool,
         seconds: f64,
     },
     /// The neighbour solve of `point` from the answer of `from` ended as `branch`; `resumed`
@@ -480,6 +484,9 @@ pub const PARTIAL_DIR: &str = "refine-partial";
 /// Name of a minimum-volume continuation's checkpoint (and its part of the key).
 const MIN_VOLUME_NAME: &str = "min-volume";
 
+/// Name of a failed answer recovery's checkpoint (a [`SolveFile`] without a branch).
+const RECOVERY_NAME: &str = "answer-recovery";
+
 /// A finished neighbour solve in a checkpoint (`refine-partial/<branch>-<key>.json`; the shape
 /// in `<branch>-<key>.ply` when the solve gave a branch).
 #[derive(Serialize, Deserialize)]
@@ -527,7 +534,8 @@ impl<'a> Checkpoints<'a> {
         }
     }
 
-    /// The key of the solve `name` started from `x0` and read against `floor`.
+    /// The key of the solve `name` started from `x0` and read against `floor` (for an answer
+    /// recovery: the branch's name, its seed and the recorded energy).
     fn key(&self, name: &str, x0: &[f64], floor: f64) -> String {
         let bytes: Vec<u8> = x0.iter().flat_map(|v| v.to_le_bytes()).collect();
         let shape = crate::render::fnv1a64(&bytes);
@@ -806,13 +814,30 @@ fn recover_answers(
             let r = results[i]
                 .as_ref()
                 .expect("missing answers are of done points");
-            let x = sweep.answer(&points[i], r, seeds[i].as_deref())?;
-            if let Some(x) = &x {
-                phase::write_shape_file(sweep, &dirs[i], ANSWER_FILE, x)?;
+            let ck = Checkpoints::new(sweep, &dirs[i], &r.stamp);
+            let seed = seeds[i].as_deref();
+            let key = ck.key(
+                &format!("{RECOVERY_NAME}-{}", r.branch),
+                seed.unwrap_or(&[]),
+                r.energy,
+            );
+            // A recovery that failed before, with the same inputs, fails again: the solves
+            // are deterministic.
+            let failed_before = matches!(ck.read_solve(RECOVERY_NAME, &key), Some((None, _)));
+            let x = if failed_before {
+                None
+            } else {
+                sweep.answer(&points[i], r, seed)?
+            };
+            match &x {
+                Some(x) => phase::write_shape_file(sweep, &dirs[i], ANSWER_FILE, x)?,
+                None if !failed_before => ck.write_solve(RECOVERY_NAME, &key, None, &[]),
+                None => {}
             }
             progress(Event::Answer {
                 point: &points[i].name(),
                 recovered: x.is_some(),
+                resumed: failed_before,
                 seconds: t.elapsed().as_secs_f64(),
             });
             Ok((i, x))
@@ -1273,6 +1298,51 @@ symmetric_from = 0.05
         let (done, collected) = refine(&scene, &plan, 3, |_| {}).unwrap();
         assert!(!done.cached, "new search results: refined again");
         assert_eq!(rows_without_seconds(&collected.csv), full);
+
+        // An answer that cannot be recovered (its recorded energy is not the one its branch
+        // reaches): the failure is checkpointed, and a resumed refinement reads it back
+        // instead of solving the branch again.
+        let first = &plan.points[0];
+        let pdir = phase::point_dir(&plan, first);
+        let path = pdir.join("point.json");
+        let mut v: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+        v["energy"] = serde_json::json!(v["energy"].as_f64().unwrap() + 1.0);
+        std::fs::write(&path, serde_json::to_string(&v).unwrap()).unwrap();
+        std::fs::remove_file(pdir.join(ANSWER_FILE)).unwrap();
+        let answers = std::sync::Mutex::new(Vec::new());
+        let record = |e: Event| {
+            if let Event::Answer {
+                point,
+                recovered,
+                resumed,
+                ..
+            } = e
+            {
+                answers
+                    .lock()
+                    .unwrap()
+                    .push((point.to_string(), recovered, resumed));
+            }
+        };
+        let killed = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+            refine(&scene, &plan, 3, |e| {
+                record(e);
+                if let Event::Solve { .. } = e {
+                    panic!("killed");
+                }
+            })
+        }));
+        assert!(killed.is_err(), "the refinement was killed");
+        let (failed, _) = refine(&scene, &plan, 3, record).unwrap();
+        assert_eq!(
+            answers.into_inner().unwrap(),
+            [(first.name(), false, false), (first.name(), false, true)],
+            "solved once, then read back"
+        );
+        assert_eq!(failed.without_answer, [first.name()], "{failed:?}");
+        assert!(!pdir.join(ANSWER_FILE).exists());
+        assert!(!pdir.join(PARTIAL_DIR).exists(), "removed with the stamp");
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }
