@@ -1279,16 +1279,31 @@ fn refine_phase(
         _ if quiet => {}
         Event::Answer {
             point,
-            recovered,
-            resumed,
+            recovered: true,
             seconds,
+            ..
+        } => eprintln!("  answer shape of {point} recomputed in {seconds:.0} s"),
+        Event::Answer {
+            point,
+            resumed,
+            recorded,
+            reached,
+            seconds,
+            ..
         } => eprintln!(
-            "  answer shape of {point} {} in {seconds:.0} s",
-            match (recovered, resumed) {
-                (true, _) => "recomputed",
-                (false, false) => "NOT recovered (it seeds no neighbour)",
-                (false, true) =>
-                    "NOT recovered, as checkpointed by an earlier run (it seeds no neighbour)",
+            "  answer shape of {point} NOT recovered{} in {seconds:.0} s: its branch {}, \
+             recorded E {recorded:.6} (it seeds no neighbour)",
+            if resumed {
+                " (read from an earlier run's checkpoint)"
+            } else {
+                ""
+            },
+            match reached {
+                Some(e) => format!(
+                    "reaches E {e:.6} ({:+.1e} relative)",
+                    (e - recorded) / recorded.abs().max(1.0)
+                ),
+                None => "does not reach the diagram's volume".into(),
             }
         ),
         Event::Solve {

@@ -69,12 +69,16 @@ use std::time::Instant;
 #[derive(Clone, Copy, Debug)]
 pub enum Event<'a> {
     /// A lost answer shape of `point` was recomputed ([`Sweep::answer`]) in `seconds`;
-    /// `recovered` is false if it could not be (the point then seeds no neighbour). `resumed`
-    /// if that failure was read back from the checkpoint of an interrupted refinement.
+    /// `recovered` is false if it could not be (the point then seeds no neighbour): its
+    /// branch reached E/rho_ex `reached` (None: not the diagram's volume) where the point
+    /// records `recorded`. `resumed` if that failure was read back from the checkpoint of an
+    /// interrupted refinement.
     Answer {
         point: &'a str,
         recovered: bool,
         resumed: bool,
+        recorded: f64,
+        reached: Option<f64>,
         seconds: f64,
     },
     /// The neighbour solve of `point` from the answer of `from` ended as `branch`; `resumed`
@@ -147,6 +151,10 @@ pub struct RefineReport {
     /// Points whose lost answer shape was recomputed ([`Sweep::answer`]) and written.
     #[serde(default)]
     pub recovered: Vec<String>,
+    /// The points of `without_answer` whose answer branch was solved again: what it reached
+    /// against what the point records (empty in reports written before it was kept).
+    #[serde(default)]
+    pub unrecovered: Vec<Unrecovered>,
     /// Wall time of recomputing the answer shapes (s), part of `seconds`.
     #[serde(default)]
     pub recover_seconds: f64,
@@ -176,6 +184,22 @@ impl RefineReport {
             )
         }
     }
+}
+
+/// A lost answer shape the refinement could not recompute: its branch solved again alone
+/// ([`Sweep::redo_branch`]) by this binary does not come back to the recorded energy (to a
+/// relative 1e-9, [`phase::answer_matches`]), typically because a solver change since the
+/// search sent an asymmetric branch elsewhere.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Unrecovered {
+    pub point: String,
+    /// The answer's branch (`forward`, `backward`, `symmetric`, `jitter-<seed>`).
+    pub branch: String,
+    /// E/rho_ex the point records for it.
+    pub recorded: f64,
+    /// E/rho_ex the branch reached now; None where it did not reach the diagram's volume (or
+    /// cannot be redone alone).
+    pub reached: Option<f64>,
 }
 
 /// One neighbour solve's outcome for a point.
@@ -470,7 +494,10 @@ pub fn refine_dirs(
         report: report.clone(),
     };
     let path = out.join(STAMP_FILE);
-    crate::rundir::write_atomic(&path, &crate::rundir::json_bytes_finite(&path, &st, &[])?)?;
+    crate::rundir::write_atomic(
+        &path,
+        &crate::rundir::json_bytes_finite(&path, &st, &["reached"])?,
+    )?;
     for d in dirs {
         remove_checkpoints(d)?;
     }
@@ -484,8 +511,17 @@ pub const PARTIAL_DIR: &str = "refine-partial";
 /// Name of a minimum-volume continuation's checkpoint (and its part of the key).
 const MIN_VOLUME_NAME: &str = "min-volume";
 
-/// Name of a failed answer recovery's checkpoint (a [`SolveFile`] without a branch).
+/// Name of a failed answer recovery's checkpoint ([`RecoveryFile`]).
 const RECOVERY_NAME: &str = "answer-recovery";
+
+/// A failed answer recovery in a checkpoint (`refine-partial/answer-recovery-<key>.json`):
+/// the energy its branch reached ([`Unrecovered::reached`]).
+#[derive(Serialize, Deserialize)]
+struct RecoveryFile {
+    key: String,
+    git_revision: String,
+    reached: Option<f64>,
+}
 
 /// A finished neighbour solve in a checkpoint (`refine-partial/<branch>-<key>.json`; the shape
 /// in `<branch>-<key>.ply` when the solve gave a branch).
@@ -620,6 +656,25 @@ impl<'a> Checkpoints<'a> {
             &record,
             phase::RESULT_NULLABLE,
         );
+    }
+
+    fn write_failed_recovery(&self, key: &str, reached: Option<f64>) {
+        let record = RecoveryFile {
+            key: key.into(),
+            git_revision: crate::rundir::GIT_REV.into(),
+            reached,
+        };
+        self.write_json(
+            &format!("{RECOVERY_NAME}-{key}.json"),
+            &record,
+            &["reached"],
+        );
+    }
+
+    /// A failed recovery with this key, if one is recorded: the energy its branch reached.
+    fn read_failed_recovery(&self, key: &str) -> Option<Option<f64>> {
+        let r: RecoveryFile = self.read_json(&format!("{RECOVERY_NAME}-{key}.json"))?;
+        (r.key == key).then_some(r.reached)
     }
 
     fn read_continuation(&self, key: &str) -> Option<ContinuationFile> {
@@ -806,7 +861,7 @@ fn recover_answers(
         .collect();
     let seeds = symmetric_seeds(sweep, points, dirs, results, &missing)?;
     // One rayon job per point: each is a forward sweep of minutes at the paper's resolution.
-    let recovered: Vec<(usize, Option<Vec<f64>>)> = missing
+    let recovered: Vec<(usize, Option<Vec<f64>>, Option<f64>)> = missing
         .par_iter()
         .with_max_len(1)
         .map(|&i| {
@@ -823,33 +878,57 @@ fn recover_answers(
             );
             // A recovery that failed before, with the same inputs, fails again: the solves
             // are deterministic.
-            let failed_before = matches!(ck.read_solve(RECOVERY_NAME, &key), Some((None, _)));
-            let x = if failed_before {
-                None
-            } else {
-                sweep.answer(&points[i], r, seed)?
+            let failed_before = ck.read_failed_recovery(&key);
+            let (x, reached) = match failed_before {
+                Some(reached) => (None, reached),
+                None => {
+                    let model = sweep.model(&points[i])?;
+                    let x = sweep.redo_branch(&points[i], r, seed)?;
+                    let reached = x
+                        .as_ref()
+                        .map(|x| model.energy(x).total())
+                        .filter(|e| e.is_finite());
+                    match x.filter(|x| phase::answer_matches(&model, x, r)) {
+                        Some(x) => {
+                            phase::write_shape_file(sweep, &dirs[i], ANSWER_FILE, &x)?;
+                            (Some(x), reached)
+                        }
+                        None => {
+                            ck.write_failed_recovery(&key, reached);
+                            (None, reached)
+                        }
+                    }
+                }
             };
-            match &x {
-                Some(x) => phase::write_shape_file(sweep, &dirs[i], ANSWER_FILE, x)?,
-                None if !failed_before => ck.write_solve(RECOVERY_NAME, &key, None, &[]),
-                None => {}
-            }
             progress(Event::Answer {
                 point: &points[i].name(),
                 recovered: x.is_some(),
-                resumed: failed_before,
+                resumed: failed_before.is_some(),
+                recorded: r.energy,
+                reached,
                 seconds: t.elapsed().as_secs_f64(),
             });
-            Ok((i, x))
+            Ok((i, x, reached))
         })
         .collect::<Result<_>>()?;
-    for (i, x) in recovered {
+    for (i, x, reached) in recovered {
         match x {
             Some(x) => {
                 report.recovered.push(points[i].name());
                 answers[i] = Some(x);
             }
-            None => report.without_answer.push(points[i].name()),
+            None => {
+                let r = results[i]
+                    .as_ref()
+                    .expect("missing answers are of done points");
+                report.without_answer.push(points[i].name());
+                report.unrecovered.push(Unrecovered {
+                    point: points[i].name(),
+                    branch: r.branch.clone(),
+                    recorded: r.energy,
+                    reached,
+                });
+            }
         }
     }
     report.recover_seconds = start.elapsed().as_secs_f64();
@@ -1307,7 +1386,8 @@ symmetric_from = 0.05
         let path = pdir.join("point.json");
         let mut v: serde_json::Value =
             serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
-        v["energy"] = serde_json::json!(v["energy"].as_f64().unwrap() + 1.0);
+        let true_energy = v["energy"].as_f64().unwrap();
+        v["energy"] = serde_json::json!(true_energy + 1.0);
         std::fs::write(&path, serde_json::to_string(&v).unwrap()).unwrap();
         std::fs::remove_file(pdir.join(ANSWER_FILE)).unwrap();
         let answers = std::sync::Mutex::new(Vec::new());
@@ -1341,6 +1421,13 @@ symmetric_from = 0.05
             "solved once, then read back"
         );
         assert_eq!(failed.without_answer, [first.name()], "{failed:?}");
+        // The report says what the branch reached: the energy it had before the tampering.
+        let [u] = &failed.unrecovered[..] else {
+            panic!("{failed:?}")
+        };
+        assert_eq!((&u.point, u.recorded), (&first.name(), true_energy + 1.0));
+        let reached = u.reached.expect("the branch reaches the diagram's volume");
+        assert!((reached - true_energy).abs() <= 1e-9 * true_energy, "{u:?}");
         assert!(!pdir.join(ANSWER_FILE).exists());
         assert!(!pdir.join(PARTIAL_DIR).exists(), "removed with the stamp");
         std::fs::remove_dir_all(&dir).unwrap();
