@@ -825,19 +825,24 @@ impl<'a> Sweep<'a> {
     /// is kept but whose `answer.ply` is gone (shapes are not committed): only the answer's own
     /// branch is redone (the forward sweep as far as that branch starts, then the branch), not
     /// the search, the other branches or the minimum-volume continuation. Every run is
-    /// deterministic, so the shape is the one the search kept; it is returned only if its energy
-    /// is the answer's ([`answer_matches`]), else None, as for an answer whose branch cannot be
-    /// redone alone (`neighbour-*`) or a symmetric answer without its `seed` (the smallest-f
-    /// forward shape at `symmetric_from` for the same gamma, [`Sweep::seed`]).
+    /// deterministic, so with the binary that solved the search the shape is the one it kept;
+    /// it is returned only if its energy is the answer's ([`answer_matches`]). Otherwise the
+    /// energy the branch reached is, or [`Recomputed::NotReached`] for an answer whose branch
+    /// cannot be redone alone (`neighbour-*`), a symmetric answer without its `seed` (the
+    /// smallest-f forward shape at `symmetric_from` for the same gamma, [`Sweep::seed`]) or a
+    /// branch that stops short of the diagram's volume.
     pub fn answer(
         &self,
         p: &PointSpec,
         r: &PointResult,
         seed: Option<&[f64]>,
-    ) -> Result<Option<Vec<f64>>> {
-        let x = self.redo_branch(p, r, seed)?;
+    ) -> Result<Recomputed> {
         let model = self.model(p)?;
-        Ok(x.filter(|x| answer_matches(&model, x, r)))
+        Ok(match self.redo_branch(p, r, seed)? {
+            Some(x) if answer_matches(&model, &x, r) => Recomputed::Shape(x),
+            Some(x) => Recomputed::Elsewhere(model.energy(&x).total()),
+            None => Recomputed::NotReached,
+        })
     }
 
     /// The shape that branch `r.branch` of point `p` reaches at the diagram's volume when
@@ -1429,6 +1434,28 @@ pub struct Solved {
 /// Name of the jittered restart with seed `sd`.
 fn jitter_name(sd: u64) -> String {
     format!("jitter-{sd}")
+}
+
+/// An answer shape computed again ([`Sweep::answer`]).
+#[derive(Clone, Debug, PartialEq)]
+pub enum Recomputed {
+    /// The branch came back to the recorded energy: the answer shape.
+    Shape(Vec<f64>),
+    /// The branch reached the diagram's volume at another energy (E/rho_ex): a solver change
+    /// since the search sent it elsewhere.
+    Elsewhere(f64),
+    /// The branch cannot be redone alone or did not reach the diagram's volume.
+    NotReached,
+}
+
+impl Recomputed {
+    /// The answer shape, if the branch came back to it.
+    pub fn shape(self) -> Option<Vec<f64>> {
+        match self {
+            Recomputed::Shape(x) => Some(x),
+            _ => None,
+        }
+    }
 }
 
 /// Whether the shape `x` has the answer energy of `r` under `model` (relative 1e-9): the check
@@ -3328,7 +3355,7 @@ symmetric_from = 0.1
                     energy: b.energy,
                     ..r.clone()
                 };
-                let x = sweep.answer(p, &as_answer, seed).unwrap();
+                let x = sweep.answer(p, &as_answer, seed).unwrap().shape();
                 let x = x.unwrap_or_else(|| panic!("{}: {} recomputed", p.name(), b.name));
                 kinds.insert(branch_kind(&b.name).to_string());
                 if b.name == r.branch {
@@ -3340,15 +3367,20 @@ symmetric_from = 0.1
                 energy: r.energy * (1.0 + 1e-6),
                 ..r.clone()
             };
-            assert!(
-                sweep.answer(p, &off, seed).unwrap().is_none(),
+            // Off by a relative 1e-6: the branch is said to end at the energy it has.
+            assert_eq!(
+                sweep.answer(p, &off, seed).unwrap(),
+                Recomputed::Elsewhere(r.energy),
                 "energy checked"
             );
             let other = PointResult {
                 branch: "neighbour-f9_g9".into(),
                 ..r.clone()
             };
-            assert!(sweep.answer(p, &other, seed).unwrap().is_none());
+            assert_eq!(
+                sweep.answer(p, &other, seed).unwrap(),
+                Recomputed::NotReached
+            );
         }
         for k in ["backward", "forward", "jitter"] {
             assert!(kinds.contains(k), "{kinds:?}");

@@ -58,7 +58,7 @@
 
 use crate::error::{Error, Result};
 use crate::phase::{
-    self, Branch, PhaseContext, PhasePlan, PointResult, PointSpec, Sweep, ANSWER_FILE,
+    self, Branch, PhaseContext, PhasePlan, PointResult, PointSpec, Recomputed, Sweep, ANSWER_FILE,
 };
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -881,24 +881,20 @@ fn recover_answers(
             let failed_before = ck.read_failed_recovery(&key);
             let (x, reached) = match failed_before {
                 Some(reached) => (None, reached),
-                None => {
-                    let model = sweep.model(&points[i])?;
-                    let x = sweep.redo_branch(&points[i], r, seed)?;
-                    let reached = x
-                        .as_ref()
-                        .map(|x| model.energy(x).total())
-                        .filter(|e| e.is_finite());
-                    match x.filter(|x| phase::answer_matches(&model, x, r)) {
-                        Some(x) => {
-                            phase::write_shape_file(sweep, &dirs[i], ANSWER_FILE, &x)?;
-                            (Some(x), reached)
-                        }
-                        None => {
-                            ck.write_failed_recovery(&key, reached);
-                            (None, reached)
-                        }
+                None => match sweep.answer(&points[i], r, seed)? {
+                    Recomputed::Shape(x) => {
+                        phase::write_shape_file(sweep, &dirs[i], ANSWER_FILE, &x)?;
+                        (Some(x), Some(r.energy))
                     }
-                }
+                    failed => {
+                        let reached = match failed {
+                            Recomputed::Elsewhere(e) if e.is_finite() => Some(e),
+                            _ => None,
+                        };
+                        ck.write_failed_recovery(&key, reached);
+                        (None, reached)
+                    }
+                },
             };
             progress(Event::Answer {
                 point: &points[i].name(),

@@ -42,7 +42,7 @@
 
 use crate::analysis::{self, Regime};
 use crate::error::Result;
-use crate::phase::{self, PartialReport, PhasePlan, PointResult, Sweep, ANSWER_FILE};
+use crate::phase::{self, PartialReport, PhasePlan, PointResult, Recomputed, Sweep, ANSWER_FILE};
 use crate::refine::{self, REFINED_FILE};
 use crate::rundir;
 use rayon::prelude::*;
@@ -242,21 +242,19 @@ impl Job<'_> {
         let recomputed = on_disk.is_none();
         let x = match on_disk {
             Some(x) => x,
-            None => match self.sweep.redo_branch(&p, s, seed)? {
-                Some(x) if phase::answer_matches(&model, &x, s) => {
+            None => match self.sweep.answer(&p, s, seed)? {
+                Recomputed::Shape(x) => {
                     phase::write_shape_file(self.sweep, self.dir, ANSWER_FILE, &x)?;
                     x
                 }
-                Some(x) => {
+                Recomputed::Elsewhere(e) => {
                     return Ok(Outcome::Stale(format!(
-                        "the {} branch, solved again, ends at E/rho_ex {:.10}, not the recorded \
+                        "the {} branch, solved again, ends at E/rho_ex {e:.10}, not the recorded \
                          {:.10}",
-                        s.branch,
-                        model.energy(&x).total(),
-                        s.energy
+                        s.branch, s.energy
                     )))
                 }
-                None => {
+                Recomputed::NotReached => {
                     return Ok(Outcome::Stale(format!(
                         "the {} branch could not be solved again to the diagram's volume",
                         s.branch
