@@ -233,6 +233,10 @@ enum Cmd {
     PhaseReread {
         #[command(flatten)]
         at: PhaseSceneArgs,
+        /// Re-read each point's forward branch instead (the `forward_*` columns): its forward
+        /// pathway solved again from the sphere, checked against the recorded forward energy.
+        #[arg(long)]
+        forward: bool,
         #[arg(long)]
         quiet: bool,
     },
@@ -779,9 +783,9 @@ fn run(cli: Cli) -> Result<()> {
             let (sc, plan) = at.plan()?;
             refine_phase(&at.scene, &plan, rounds.unwrap_or(sc.refine.rounds), quiet)?;
         }
-        Cmd::PhaseReread { at, quiet } => {
+        Cmd::PhaseReread { at, forward, quiet } => {
             let (_, plan) = at.plan()?;
-            reread_phase(&at.scene, &plan, quiet)?;
+            reread_phase(&at.scene, &plan, forward, quiet)?;
         }
         Cmd::PhaseCollect(at) => {
             let (sc, plan) = at.plan()?;
@@ -1193,6 +1197,7 @@ fn warn_stale(stale: &[String]) {
 fn reread_phase(
     path: &std::path::Path,
     plan: &pollen::phase::PhasePlan,
+    forward: bool,
     quiet: bool,
 ) -> Result<()> {
     use pollen::reread::Outcome;
@@ -1209,10 +1214,10 @@ fn reread_phase(
             };
             format!(
                 "{a} -> {b}{end}{}",
-                if *recomputed {
-                    " (answer solved again)"
-                } else {
-                    ""
+                match (*recomputed, forward) {
+                    (true, true) => " (forward pathway solved again)",
+                    (true, false) => " (answer solved again)",
+                    (false, _) => "",
                 }
             )
         }
@@ -1228,8 +1233,12 @@ fn reread_phase(
             );
         }
     };
-    let rep = pollen::reread::reread(path, plan, progress)
-        .with_context(|| format!("re-reading phase scene {}", path.display()))?;
+    let rep = if forward {
+        pollen::reread::reread_forward(path, plan, progress)
+    } else {
+        pollen::reread::reread(path, plan, progress)
+    }
+    .with_context(|| format!("re-reading phase scene {}", path.display()))?;
     let changed = rep
         .points
         .iter()
@@ -1249,8 +1258,9 @@ fn reread_phase(
         .map(|(p, _)| p.as_str())
         .collect();
     eprintln!(
-        "re-read {} of {} done points in {:.1} s ({} already current); {} changed regime{}",
+        "re-read {} {}of {} done points in {:.1} s ({} already current); {} changed regime{}",
         rep.points.len() - left.len(),
+        if forward { "forward branches " } else { "" },
         rep.done,
         rep.seconds,
         rep.current,

@@ -1182,6 +1182,21 @@ impl<'a> Sweep<'a> {
         Ok(())
     }
 
+    /// Read branch `b` again from its shape `x` at the diagram's volume with the current
+    /// analysis, against the point's noise floor `floor` as the search did: regime, symmetry
+    /// measures, closed apertures, elongation, `analysis_version`. What the solver gave
+    /// (energy, convergence, steps, self-intersections) stays as recorded.
+    pub fn read_branch(&self, b: &mut Branch, x: &[f64], floor: f64) -> Result<()> {
+        let d = analyze::describe(&self.analyzer, &b.name, x)?;
+        b.regime = crate::analysis::classify_explained(&d, floor).regime;
+        b.cn = d.symmetry.cn;
+        b.mirror = d.symmetry.mirror;
+        b.n_closed = d.closure.n_closed;
+        b.elongation = d.bbox.elongation;
+        b.analysis_version = Some(crate::analysis::VERSION);
+        Ok(())
+    }
+
     /// Read the answer shape `x` of `r` with the current analysis: every field the analysis
     /// gives (regime against the point's noise floor `r.symmetry_floor`, sizes, symmetry
     /// measures, closed apertures, the cross-section; `analysis_version`), and nothing the

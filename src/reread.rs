@@ -29,9 +29,17 @@
 //! Then the diagram is collected ([`phase::collect_partial`]). A killed re-read resumes: a
 //! written result carries the current version and is not read again.
 //!
+//! # The forward branches
+//! [`reread_forward`] does the same for each point's forward branch (the `forward_*` columns
+//! of the diagram's CSV, `figures/s-forward.png`): the forward pathway solved again from the
+//! sphere and checked against the recorded forward energy, its end read into the forward
+//! branch of `point.json` and of the point's `refined.json`. It costs a forward sweep a point
+//! (about 55 % of a point's branch search).
+//!
 //! # Limits
 //! - The other branches keep their old reading (their shapes are not kept); only their
-//!   energies decide anything, and those do not change.
+//!   energies decide anything, and those do not change. The forward branch is read again by
+//!   [`reread_forward`].
 //! - The noise floor and the symmetry-breaking volume come from the forward pathway's C_n series
 //!   and are kept: the forward shapes are not all kept, and near the sphere, where the floor is
 //!   measured, the rigid drift that the rest-frame fit removes is smallest.
@@ -201,6 +209,124 @@ pub fn reread(
         points: outcomes,
         seconds: start.elapsed().as_secs_f64(),
         collected,
+    })
+}
+
+/// Name of the forward branch, the pathway dried from the sphere in one sweep.
+const FORWARD: &str = "forward";
+
+/// Re-read the forward branch of every done point whose forward branch was read by an older
+/// analysis (see the module docs), then collect the diagram. Energies, convergence and the
+/// answer stay as recorded, so a refinement's stamp stays valid. A point whose answer is its
+/// forward branch and is itself stale is left to [`reread`], which reads both.
+pub fn reread_forward(
+    scene_path: &Path,
+    plan: &PhasePlan,
+    progress: impl Fn(Event) + Sync,
+) -> Result<RereadReport> {
+    let start = Instant::now();
+    let points = &plan.points;
+    let search: Vec<Option<PointResult>> = points.iter().map(|p| phase::cached(plan, p)).collect();
+    let stale = |r: &PointResult| {
+        r.branches
+            .iter()
+            .find(|b| b.name == FORWARD)
+            .is_some_and(|b| b.analysis_version.unwrap_or(1) < analysis::VERSION)
+    };
+    let done = search.iter().flatten().count();
+    let todo: Vec<usize> = (0..points.len())
+        .filter(|&i| search[i].as_ref().is_some_and(stale))
+        .collect();
+    let mut outcomes = Vec::new();
+    if !todo.is_empty() {
+        let sweep = Sweep::new(&plan.ctx)?;
+        // One job per point: a forward sweep is minutes at the paper's resolution.
+        outcomes = todo
+            .par_iter()
+            .with_max_len(1)
+            .map(|&i| {
+                let t = Instant::now();
+                let dir = phase::point_dir(plan, &points[i]);
+                let s = search[i].as_ref().expect("a stale point is done");
+                let outcome = read_forward(&sweep, &dir, s)?;
+                let name = points[i].name();
+                progress(Event {
+                    point: &name,
+                    outcome: &outcome,
+                    seconds: t.elapsed().as_secs_f64(),
+                });
+                Ok((name, outcome))
+            })
+            .collect::<Result<Vec<_>>>()?;
+    }
+    let collected = phase::collect_partial(scene_path, plan)?;
+    Ok(RereadReport {
+        done,
+        current: done - todo.len(),
+        points: outcomes,
+        seconds: start.elapsed().as_secs_f64(),
+        collected,
+    })
+}
+
+/// Re-read the forward branch of the search result `s` kept in `dir` ([`reread_forward`]).
+fn read_forward(sweep: &Sweep, dir: &Path, s: &PointResult) -> Result<Outcome> {
+    if s.branch == FORWARD && s.analysis_version < analysis::VERSION {
+        return Ok(Outcome::Stale(
+            "its answer is the forward branch, read by an older analysis: `pollen phase-reread` \
+             reads both"
+                .into(),
+        ));
+    }
+    let old = s
+        .branches
+        .iter()
+        .find(|b| b.name == FORWARD)
+        .expect("a stale forward branch exists");
+    let as_answer = PointResult {
+        branch: FORWARD.into(),
+        energy: old.energy,
+        ..s.clone()
+    };
+    let p = phase::PointSpec {
+        f: s.f,
+        gamma: s.gamma,
+    };
+    let x = match sweep.answer(&p, &as_answer, None)? {
+        Recomputed::Shape(x) => x,
+        Recomputed::Elsewhere(e) => {
+            return Ok(Outcome::Stale(format!(
+                "the forward pathway, solved again, ends at E/rho_ex {e:.10}, not the recorded \
+                 {:.10}",
+                old.energy
+            )))
+        }
+        Recomputed::NotReached => {
+            return Ok(Outcome::Stale(
+                "the forward pathway, solved again, does not reach the diagram's volume".into(),
+            ))
+        }
+    };
+    let mut new = old.clone();
+    sweep.read_branch(&mut new, &x, s.symmetry_floor)?;
+    let with_new = |r: &PointResult| {
+        let mut r = r.clone();
+        for b in r.branches.iter_mut().filter(|b| b.name == FORWARD) {
+            *b = new.clone();
+        }
+        r
+    };
+    // The refinement's result carries the search's branches: the same reading there (written
+    // first, so that a kill in between leaves the search stale and the point is read again).
+    let refined = dir.join(REFINED_FILE);
+    if let Some(r) = phase::read_stamped_result(&refined, &s.stamp) {
+        phase::write_result_file(&refined, &with_new(&r))?;
+    }
+    phase::write_point_file(dir, &with_new(s))?;
+    Ok(Outcome::Reread {
+        regime: (old.regime, new.regime),
+        min_volume_regime: (None, None),
+        recomputed: true,
     })
 }
 
@@ -453,6 +579,122 @@ symmetric = false
 
         // A second pass leaves the re-read point alone and names the other again.
         let again = reread(scene, &plan, |_| {}).unwrap();
+        assert_eq!(again.current, 1);
+        assert!(matches!(again.points[..], [(_, Outcome::Stale(_))]));
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    /// The forward branches of a refined diagram, made to look read by an "older analysis",
+    /// are read again to exactly the search's reading (the same binary), in `point.json` and
+    /// `refined.json`, everything else untouched; a forward energy no solve reaches is left
+    /// stale and named; a second pass does nothing.
+    #[test]
+    fn stale_forward_branches_are_read_again() {
+        let dir = std::env::temp_dir().join(format!("pollen-reread-fwd-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let text = r#"
+name = "phase_rf"
+[mesh]
+r2 = 40.0
+[phase]
+n = 1
+dv = 0.2
+dv_step = 0.05
+[grid]
+f = [0.05, 0.2]
+gamma = [3000]
+[branch]
+overshoot = 0.05
+jitter_seeds = []
+symmetric = false
+"#;
+        let s: PhaseScene = toml::from_str(text).unwrap();
+        let scene = Path::new("rf.toml");
+        let plan = s.plan(scene, false, &dir).unwrap();
+        phase::run(scene, &plan, |_, _, _, _| {}).unwrap();
+        let (_, collected) = refine::refine(scene, &plan, 2, |_| {}).unwrap();
+        let before = rows(&collected.csv);
+        assert!(before
+            .iter()
+            .all(|r| r.forward_analysis_version == Some(analysis::VERSION)));
+        let as_json = |r: &Row| serde_json::to_value(r).unwrap();
+
+        // Both points' forward branches look read by version 1, with a reading the analysis
+        // would not give; the second's recorded forward energy is one no solve reaches.
+        let dirs: Vec<PathBuf> = plan
+            .points
+            .iter()
+            .map(|p| phase::point_dir(&plan, p))
+            .collect();
+        let forward_of = |path: &Path| -> serde_json::Value {
+            let v: serde_json::Value =
+                serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+            v["branches"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .find(|b| b["name"] == FORWARD)
+                .unwrap()
+                .clone()
+        };
+        let files = |d: &Path| [d.join("point.json"), d.join(REFINED_FILE)];
+        assert!(dirs.iter().all(|d| files(d)[1].exists()), "refined");
+        let original = forward_of(&files(&dirs[0])[0]);
+        for (k, d) in dirs.iter().enumerate() {
+            for path in files(d) {
+                let mut v: serde_json::Value =
+                    serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+                for b in v["branches"].as_array_mut().unwrap() {
+                    if b["name"] == FORWARD {
+                        let flipped = if b["regime"] == "open" {
+                            "asymmetric"
+                        } else {
+                            "open"
+                        };
+                        b["regime"] = flipped.into();
+                        b["elongation"] = 9.0.into();
+                        b["analysis_version"] = 1.into();
+                        if k == 1 {
+                            b["energy"] = (b["energy"].as_f64().unwrap() * (1.0 + 1e-6)).into();
+                        }
+                    }
+                }
+                std::fs::write(&path, serde_json::to_string(&v).unwrap()).unwrap();
+            }
+        }
+        let stale = rows(&phase::collect_partial(scene, &plan).unwrap().csv);
+        assert!(stale
+            .iter()
+            .all(|r| r.forward_analysis_version == Some(1) && r.forward_elongation == Some(9.0)));
+
+        let rep = reread_forward(scene, &plan, |_| {}).unwrap();
+        assert_eq!((rep.done, rep.current, rep.points.len()), (2, 0, 2));
+        match &rep.points[0].1 {
+            Outcome::Reread {
+                regime, recomputed, ..
+            } => {
+                assert!(*recomputed);
+                assert_eq!(Some(regime.1), before[0].forward_regime);
+                assert_ne!(regime.0, regime.1, "the flipped reading replaced");
+            }
+            o => panic!("{o:?}"),
+        }
+        match &rep.points[1].1 {
+            Outcome::Stale(why) => assert!(why.contains("not the recorded"), "{why}"),
+            o => panic!("{o:?}"),
+        }
+        let after = rows(&rep.collected.csv);
+        assert_eq!(
+            as_json(&after[0]),
+            as_json(&before[0]),
+            "the whole row as solved"
+        );
+        assert_eq!(after[1].forward_analysis_version, Some(1), "left stale");
+        for path in files(&dirs[0]) {
+            assert_eq!(forward_of(&path), original, "{}", path.display());
+        }
+
+        let again = reread_forward(scene, &plan, |_| {}).unwrap();
         assert_eq!(again.current, 1);
         assert!(matches!(again.points[..], [(_, Outcome::Stale(_))]));
         let _ = std::fs::remove_dir_all(&dir);
