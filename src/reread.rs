@@ -147,16 +147,7 @@ pub fn reread(
     let points = &plan.points;
     let dirs: Vec<PathBuf> = points.iter().map(|p| phase::point_dir(plan, p)).collect();
     let search: Vec<Option<PointResult>> = points.iter().map(|p| phase::cached(plan, p)).collect();
-    // The refinement's result where the diagram uses it (it differs from the search's).
-    let refined: Vec<Option<PointResult>> =
-        match refine::refined_results(points, &dirs, &plan.out, &search) {
-            Some(v) => v
-                .into_iter()
-                .zip(&search)
-                .map(|(r, s)| r.filter(|r| Some(r) != s.as_ref()))
-                .collect(),
-            None => vec![None; points.len()],
-        };
+    let refined = refined_in_use(plan, &dirs, &search);
     let stale = |r: &PointResult| r.analysis_version < analysis::VERSION;
     let done = search.iter().flatten().count();
     let todo: Vec<usize> = (0..points.len())
@@ -212,13 +203,32 @@ pub fn reread(
     })
 }
 
+/// The refinement's result of each point where the diagram uses it and it differs from the
+/// search's (None elsewhere).
+fn refined_in_use(
+    plan: &PhasePlan,
+    dirs: &[PathBuf],
+    search: &[Option<PointResult>],
+) -> Vec<Option<PointResult>> {
+    match refine::refined_results(&plan.points, dirs, &plan.out, search) {
+        Some(v) => v
+            .into_iter()
+            .zip(search)
+            .map(|(r, s)| r.filter(|r| Some(r) != s.as_ref()))
+            .collect(),
+        None => vec![None; plan.points.len()],
+    }
+}
+
 /// Name of the forward branch, the pathway dried from the sphere in one sweep.
 const FORWARD: &str = "forward";
 
 /// Re-read the forward branch of every done point whose forward branch was read by an older
 /// analysis (see the module docs), then collect the diagram. Energies, convergence and the
-/// answer stay as recorded, so a refinement's stamp stays valid. A point whose answer is its
-/// forward branch and is itself stale is left to [`reread`], which reads both.
+/// answer stay as recorded, so a refinement's stamp stays valid. A point whose answer (the one
+/// the diagram uses) is its forward branch, converged and itself stale is left to [`reread`],
+/// which reads both; where that answer is not converged, [`reread`] has no state to read, so
+/// only the branch is read, and the two carry their own `analysis_version`.
 pub fn reread_forward(
     scene_path: &Path,
     plan: &PhasePlan,
@@ -226,7 +236,9 @@ pub fn reread_forward(
 ) -> Result<RereadReport> {
     let start = Instant::now();
     let points = &plan.points;
+    let dirs: Vec<PathBuf> = points.iter().map(|p| phase::point_dir(plan, p)).collect();
     let search: Vec<Option<PointResult>> = points.iter().map(|p| phase::cached(plan, p)).collect();
+    let refined = refined_in_use(plan, &dirs, &search);
     let stale = |r: &PointResult| {
         r.branches
             .iter()
@@ -246,9 +258,9 @@ pub fn reread_forward(
             .with_max_len(1)
             .map(|&i| {
                 let t = Instant::now();
-                let dir = phase::point_dir(plan, &points[i]);
                 let s = search[i].as_ref().expect("a stale point is done");
-                let outcome = read_forward(&sweep, &dir, s)?;
+                let used = refined[i].as_ref().unwrap_or(s);
+                let outcome = read_forward(&sweep, &dirs[i], s, used)?;
                 let name = points[i].name();
                 progress(Event {
                     point: &name,
@@ -269,9 +281,10 @@ pub fn reread_forward(
     })
 }
 
-/// Re-read the forward branch of the search result `s` kept in `dir` ([`reread_forward`]).
-fn read_forward(sweep: &Sweep, dir: &Path, s: &PointResult) -> Result<Outcome> {
-    if s.branch == FORWARD && s.analysis_version < analysis::VERSION {
+/// Re-read the forward branch of the search result `s` kept in `dir`, whose diagram uses the
+/// result `used` ([`reread_forward`]).
+fn read_forward(sweep: &Sweep, dir: &Path, s: &PointResult, used: &PointResult) -> Result<Outcome> {
+    if used.branch == FORWARD && used.converged && used.analysis_version < analysis::VERSION {
         return Ok(Outcome::Stale(
             "its answer is the forward branch, read by an older analysis: `pollen phase-reread` \
              reads both"
