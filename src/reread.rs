@@ -50,7 +50,9 @@
 
 use crate::analysis::{self, Regime};
 use crate::error::Result;
-use crate::phase::{self, PartialReport, PhasePlan, PointResult, Recomputed, Sweep, ANSWER_FILE};
+use crate::phase::{
+    self, PartialReport, PhasePlan, PointResult, PointSpec, Recomputed, Sweep, ANSWER_FILE,
+};
 use crate::refine::{self, REFINED_FILE};
 use crate::rundir;
 use rayon::prelude::*;
@@ -169,35 +171,59 @@ pub fn reread(
             .filter(|&i| on_disk[i].is_none())
             .collect();
         let seeds = refine::symmetric_seeds(&sweep, points, &dirs, &search, &to_solve)?;
-        // One job per point: recomputing an answer is a pathway of minutes at the paper's
-        // resolution, and so is a minimum-volume continuation.
-        outcomes = todo
-            .par_iter()
-            .with_max_len(1)
-            .map(|&i| {
-                let t = Instant::now();
-                let job = Job {
-                    sweep: &sweep,
-                    dir: &dirs[i],
-                    search: search[i].as_ref().expect("a stale point is done"),
-                    refined: refined[i].as_ref(),
-                };
-                let outcome = job.run(on_disk[i].clone(), seeds[i].as_deref(), t)?;
-                let name = points[i].name();
-                progress(Event {
-                    point: &name,
-                    outcome: &outcome,
-                    seconds: t.elapsed().as_secs_f64(),
-                });
-                Ok((name, outcome))
-            })
-            .collect::<Result<Vec<_>>>()?;
+        // Recomputing an answer is a pathway of minutes at the paper's resolution, and so is
+        // a minimum-volume continuation.
+        outcomes = each_point(points, &todo, &progress, |i, t| {
+            let job = Job {
+                sweep: &sweep,
+                dir: &dirs[i],
+                search: search[i].as_ref().expect("a stale point is done"),
+                refined: refined[i].as_ref(),
+            };
+            job.run(on_disk[i].clone(), seeds[i].as_deref(), t)
+        })?;
     }
+    finish(scene_path, plan, start, done, todo.len(), outcomes)
+}
+
+/// `job(i, start)` for each point `i` of `todo`, in parallel over points (one rayon job each),
+/// each reported to `progress` as it ends; the outcomes in `todo`'s order.
+fn each_point(
+    points: &[PointSpec],
+    todo: &[usize],
+    progress: &(impl Fn(Event) + Sync),
+    job: impl Fn(usize, Instant) -> Result<Outcome> + Sync,
+) -> Result<Vec<(String, Outcome)>> {
+    todo.par_iter()
+        .with_max_len(1)
+        .map(|&i| {
+            let t = Instant::now();
+            let outcome = job(i, t)?;
+            let name = points[i].name();
+            progress(Event {
+                point: &name,
+                outcome: &outcome,
+                seconds: t.elapsed().as_secs_f64(),
+            });
+            Ok((name, outcome))
+        })
+        .collect()
+}
+
+/// Collect the diagram after a re-read of `tried` of its `done` points, into the report.
+fn finish(
+    scene_path: &Path,
+    plan: &PhasePlan,
+    start: Instant,
+    done: usize,
+    tried: usize,
+    points: Vec<(String, Outcome)>,
+) -> Result<RereadReport> {
     let collected = phase::collect_partial(scene_path, plan)?;
     Ok(RereadReport {
         done,
-        current: done - todo.len(),
-        points: outcomes,
+        current: done - tried,
+        points,
         seconds: start.elapsed().as_secs_f64(),
         collected,
     })
@@ -252,33 +278,13 @@ pub fn reread_forward(
     let mut outcomes = Vec::new();
     if !todo.is_empty() {
         let sweep = Sweep::new(&plan.ctx)?;
-        // One job per point: a forward sweep is minutes at the paper's resolution.
-        outcomes = todo
-            .par_iter()
-            .with_max_len(1)
-            .map(|&i| {
-                let t = Instant::now();
-                let s = search[i].as_ref().expect("a stale point is done");
-                let used = refined[i].as_ref().unwrap_or(s);
-                let outcome = read_forward(&sweep, &dirs[i], s, used)?;
-                let name = points[i].name();
-                progress(Event {
-                    point: &name,
-                    outcome: &outcome,
-                    seconds: t.elapsed().as_secs_f64(),
-                });
-                Ok((name, outcome))
-            })
-            .collect::<Result<Vec<_>>>()?;
+        // A forward sweep is minutes at the paper's resolution.
+        outcomes = each_point(points, &todo, &progress, |i, _| {
+            let s = search[i].as_ref().expect("a stale point is done");
+            read_forward(&sweep, &dirs[i], s, refined[i].as_ref().unwrap_or(s))
+        })?;
     }
-    let collected = phase::collect_partial(scene_path, plan)?;
-    Ok(RereadReport {
-        done,
-        current: done - todo.len(),
-        points: outcomes,
-        seconds: start.elapsed().as_secs_f64(),
-        collected,
-    })
+    finish(scene_path, plan, start, done, todo.len(), outcomes)
 }
 
 /// Re-read the forward branch of the search result `s` kept in `dir`, whose diagram uses the
